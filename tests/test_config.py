@@ -1,0 +1,42 @@
+import pytest
+import yaml
+
+from tiebot.config import ConfigError, load, resolve
+from tests.conftest import ROOT
+
+
+def test_params_yaml_loads_both_profiles():
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    cpu = resolve(raw)
+    paper = resolve({**raw, "profile": "paper"})
+    assert cpu.profile == "cpu" and paper.profile == "paper"
+    assert paper.template.tie.rows > cpu.template.tie.rows
+    assert paper.template.tie.length == cpu.template.tie.length  # untouched keys survive the merge
+
+
+def test_unknown_key_names_itself():
+    with pytest.raises(ConfigError, match=r"template\.tie\.lenght"):
+        resolve({"template": {"tie": {"lenght": 1.0}}})
+
+
+def test_bad_value_names_key_and_value():
+    with pytest.raises(ConfigError, match=r"template\.tie\.cols.*odd"):
+        resolve({"template": {"tie": {"cols": 4}}})
+    with pytest.raises(ConfigError, match=r"camera\.fx"):
+        resolve({"camera": {"fx": -1}})
+
+
+def test_typo_inside_an_unselected_profile_fails():
+    with pytest.raises(ConfigError, match=r"(?s)profile .paper.*render\.texture_sise"):
+        resolve({"profiles": {"paper": {"render": {"texture_sise": 9}}}})
+
+
+def test_unknown_profile_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="profile 'huge' is not defined"):
+        resolve({"profile": "huge"})
+    with pytest.raises(ConfigError, match="not found"):
+        load(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("camera: [unclosed")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load(bad)

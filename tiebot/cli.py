@@ -1,0 +1,66 @@
+"""Command line: ``tiebot <stage>``, one subcommand per pipeline stage (used by dvc.yaml).
+
+Each subcommand loads and validates params.yaml, then calls ``tiebot.stages.<stage>.run``.
+No logic lives here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from tiebot import __version__
+from tiebot.config import ConfigError, load
+
+
+def _template(args: argparse.Namespace) -> dict:
+    from tiebot.stages import template
+
+    return template.run(load(args.params), out_dir=args.out, report_dir=args.reports)
+
+
+def _add_template(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("data/templates"), help="folder for tie.ply, towel.ply, views.mcap")
+    p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for figures and metrics")
+
+
+# name -> (help, argument adder, runner)
+STAGES: dict[str, tuple[str, Callable, Callable]] = {
+    "template": ("tie and towel template meshes (PLY with UV) and their rendered RGB-D views", _add_template, _template),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tiebot", description="tiebot pipeline stages (see dvc.yaml)")
+    parser.add_argument("--version", action="version", version=f"tiebot {__version__}")
+    sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    for name, (help_text, add, _) in STAGES.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--params", type=Path, default=Path("params.yaml"), help="parameter file (default: params.yaml)")
+        p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+        add(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``tiebot`` console script."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    try:
+        STAGES[args.stage][2](args)
+    except ConfigError as exc:
+        print(f"tiebot {args.stage}: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # RecordingError, MeshFileError: bad input, clearly named
+        print(f"tiebot {args.stage}: error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

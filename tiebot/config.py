@@ -1,0 +1,202 @@
+"""params.yaml → typed, validated configuration.
+
+Every knob of the pipeline lives in ``params.yaml``. It is validated here at load time:
+an unknown key or a value of the wrong type or range fails with the dotted path of the key.
+
+Two sizes share one file. The top level holds the default profile, sized for a 2-core
+CPU. ``profiles.<name>`` holds overrides that are deep-merged over it when the top-level
+``profile`` switch names them::
+
+    dvc exp run -S profile=paper     # or edit `profile:` in params.yaml
+
+All lengths are metres, angles radians, times seconds.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+Vec3 = tuple[float, float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class CameraConfig(_Strict):
+    """Pinhole RGB-D camera. Defaults follow an overhead Kinect at 640 x 480."""
+
+    width: int = Field(640, gt=0)
+    height: int = Field(480, gt=0)
+    fx: float = Field(525.0, gt=0, description="focal length, pixels")
+    fy: float = Field(525.0, gt=0, description="focal length, pixels")
+    cx: float = Field(319.5, description="principal point, pixels (OpenCV convention)")
+    cy: float = Field(239.5, description="principal point, pixels (OpenCV convention)")
+    near: float = Field(0.05, gt=0, description="near clip plane, m")
+    far: float = Field(5.0, gt=0, description="far clip plane, m")
+    eye: Vec3 = Field((0.0, -0.45, 1.05), description="camera centre in the world frame, m")
+    target: Vec3 = Field((0.0, 0.0, 0.0), description="point the optical axis passes through, m")
+    up: Vec3 = Field((0.0, 1.0, 0.0), description="world direction that appears up in the image")
+
+    @model_validator(mode="after")
+    def _check(self) -> CameraConfig:
+        if self.far <= self.near:
+            raise ValueError(f"far ({self.far}) must exceed near ({self.near})")
+        if not (0 <= self.cx < self.width and 0 <= self.cy < self.height):
+            raise ValueError(f"principal point ({self.cx}, {self.cy}) lies outside the {self.width}x{self.height} image")
+        return self
+
+
+class TieConfig(_Strict):
+    """Parametric tie strip (see :mod:`tiebot.cloth.template`)."""
+
+    length: float = Field(1.45, gt=0, description="tip to tip, m")
+    wide_width: float = Field(0.085, gt=0, description="blade width at the wide end, m")
+    narrow_width: float = Field(0.035, gt=0, description="width at the narrow end, m")
+    rows: int = Field(79, ge=40, description="vertex rows along the tie (>= 40 for the grasp candidates)")
+    cols: int = Field(5, ge=3, description="vertices across the tie (odd, so a midline column exists)")
+    keypoint_fractions: tuple[float, float, float, float, float] = Field(
+        (0.03, 0.25, 0.5, 0.75, 0.97),
+        description="arc-length fractions (0 = wide tip) of the 5 keypoint vertices along the midline",
+    )
+    num_candidates: int = Field(40, gt=0, description="evenly spaced midline grasp candidates")
+
+    @field_validator("cols")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError(f"must be odd so that a midline column exists, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _check(self) -> TieConfig:
+        if self.narrow_width > self.wide_width:
+            raise ValueError("narrow_width must not exceed wide_width")
+        if self.num_candidates > self.rows:
+            raise ValueError(f"num_candidates ({self.num_candidates}) exceeds rows ({self.rows})")
+        if any(not 0.0 <= f <= 1.0 for f in self.keypoint_fractions) or list(self.keypoint_fractions) != sorted(
+            self.keypoint_fractions
+        ):
+            raise ValueError("keypoint_fractions must be increasing and within [0, 1]")
+        return self
+
+
+class TowelConfig(_Strict):
+    """Rectangular towel (the paper's appendix: 45 x 75 cm)."""
+
+    width: float = Field(0.45, gt=0, description="short side, m")
+    length: float = Field(0.75, gt=0, description="long side, m")
+    rows: int = Field(25, ge=3, description="vertex rows along the long side")
+    cols: int = Field(15, ge=3, description="vertices across (odd, so a midline column exists)")
+    num_candidates: int = Field(40, gt=0, description="grasp candidates evenly spaced along the border")
+
+    @field_validator("cols")
+    @classmethod
+    def _odd(cls, v: int) -> int:
+        if v % 2 == 0:
+            raise ValueError(f"must be odd so that a midline column exists, got {v}")
+        return v
+
+
+class TemplateConfig(_Strict):
+    tie: TieConfig = TieConfig()
+    towel: TowelConfig = TowelConfig()
+
+
+class RenderConfig(_Strict):
+    """Colours are 8-bit RGB. The texture pattern is seeded from the top-level seed."""
+
+    texture_size: int = Field(1024, ge=64, description="texture long side, pixels")
+    front_color: tuple[int, int, int] = (178, 34, 40)
+    back_color: tuple[int, int, int] = (40, 62, 150)
+    table_color: tuple[int, int, int] = (205, 200, 190)
+    side_offset: float = Field(3e-4, gt=0, description="half-gap between front and back render layers, m")
+    view_margin: float = Field(1.15, ge=1.0, description="template views: frame the bounding box with this margin")
+
+
+class Config(_Strict):
+    """The whole params.yaml, after the selected profile was merged in."""
+
+    profile: str = "cpu"
+    seed: int = Field(0, ge=0)
+    device: Literal["cpu", "cuda"] = "cpu"
+    camera: CameraConfig = CameraConfig()
+    template: TemplateConfig = TemplateConfig()
+    render: RenderConfig = RenderConfig()
+    profiles: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+
+class ConfigError(ValueError):
+    """params.yaml is missing, malformed, or has a wrong key or value."""
+
+
+def _deep_merge(base: dict[str, Any], override: dict[str, Any], path: str = "") -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value, f"{path}{key}.")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _validate(merged: dict[str, Any], source: str, profile: str) -> Config:
+    try:
+        return Config.model_validate(merged)
+    except ValidationError as exc:
+        lines = []
+        for err in exc.errors():
+            key = ".".join(str(p) for p in err["loc"])
+            lines.append(f"  {key}: {err['msg']} (got {err.get('input')!r})")
+        raise ConfigError(f"{source} (profile {profile!r}): invalid parameters\n" + "\n".join(lines)) from None
+
+
+def resolve(raw: dict[str, Any], source: str = "params") -> Config:
+    """Validate a raw params mapping, merging in the profile it selects.
+
+    Args:
+        raw: the mapping as parsed from YAML.
+        source: name used in error messages (usually the file path).
+
+    Raises:
+        ConfigError: naming the offending dotted key.
+    """
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: top level must be a mapping, got {type(raw).__name__}")
+    profile = raw.get("profile", "cpu")
+    profiles = raw.get("profiles", {}) or {}
+    merged = raw
+    if profile != "cpu":
+        if profile not in profiles:
+            raise ConfigError(f"{source}: profile {profile!r} is not defined under 'profiles' (have: {sorted(profiles)})")
+        merged = _deep_merge(raw, profiles[profile])
+    cfg = _validate(merged, source, profile)
+    # Validate every profile too, so that a typo in the paper profile fails on the CPU as well.
+    for name, override in profiles.items():
+        if not isinstance(override, dict):
+            raise ConfigError(f"{source}: profiles.{name} must be a mapping of overrides")
+        _validate(_deep_merge(raw, override), source, name)
+    return cfg
+
+
+def load(path: str | Path = "params.yaml") -> Config:
+    """Load and validate params.yaml.
+
+    Raises:
+        ConfigError: if the file is missing, is not YAML, or a key or value is wrong.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: parameter file not found") from None
+    try:
+        raw = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    return resolve(raw, str(path))
