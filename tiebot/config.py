@@ -52,19 +52,10 @@ class CameraConfig(_Strict):
         return self
 
 
-class TieConfig(_Strict):
-    """Parametric tie strip (see :mod:`tiebot.cloth.template`)."""
+class _GridCloth(_Strict):
+    """A cloth meshed as a rows x cols grid whose middle column is the midline."""
 
-    length: float = Field(1.45, gt=0, description="tip to tip, m")
-    wide_width: float = Field(0.085, gt=0, description="blade width at the wide end, m")
-    narrow_width: float = Field(0.035, gt=0, description="width at the narrow end, m")
-    rows: int = Field(79, ge=40, description="vertex rows along the tie (>= 40 for the grasp candidates)")
-    cols: int = Field(5, ge=3, description="vertices across the tie (odd, so a midline column exists)")
-    keypoint_fractions: tuple[float, float, float, float, float] = Field(
-        (0.03, 0.25, 0.5, 0.75, 0.97),
-        description="arc-length fractions (0 = wide tip) of the 5 keypoint vertices along the midline",
-    )
-    num_candidates: int = Field(40, gt=0, description="evenly spaced midline grasp candidates")
+    cols: int = Field(5, ge=3, description="vertices across (odd, so a midline column exists)")
 
     @field_validator("cols")
     @classmethod
@@ -72,6 +63,20 @@ class TieConfig(_Strict):
         if v % 2 == 0:
             raise ValueError(f"must be odd so that a midline column exists, got {v}")
         return v
+
+
+class TieConfig(_GridCloth):
+    """Parametric tie strip (see :mod:`tiebot.cloth.template`)."""
+
+    length: float = Field(1.45, gt=0, description="tip to tip, m")
+    wide_width: float = Field(0.085, gt=0, description="blade width at the wide end, m")
+    narrow_width: float = Field(0.035, gt=0, description="width at the narrow end, m")
+    rows: int = Field(79, ge=40, description="vertex rows along the tie (>= 40 for the grasp candidates)")
+    keypoint_fractions: tuple[float, float, float, float, float] = Field(
+        (0.03, 0.25, 0.5, 0.75, 0.97),
+        description="arc-length fractions (0 = wide tip) of the 5 keypoint vertices along the midline",
+    )
+    num_candidates: int = Field(40, gt=0, description="evenly spaced midline grasp candidates")
 
     @model_validator(mode="after")
     def _check(self) -> TieConfig:
@@ -86,7 +91,7 @@ class TieConfig(_Strict):
         return self
 
 
-class TowelConfig(_Strict):
+class TowelConfig(_GridCloth):
     """Rectangular towel (the paper's appendix: 45 x 75 cm)."""
 
     width: float = Field(0.45, gt=0, description="short side, m")
@@ -94,13 +99,6 @@ class TowelConfig(_Strict):
     rows: int = Field(25, ge=3, description="vertex rows along the long side")
     cols: int = Field(15, ge=3, description="vertices across (odd, so a midline column exists)")
     num_candidates: int = Field(40, gt=0, description="grasp candidates evenly spaced along the border")
-
-    @field_validator("cols")
-    @classmethod
-    def _odd(cls, v: int) -> int:
-        if v % 2 == 0:
-            raise ValueError(f"must be odd so that a midline column exists, got {v}")
-        return v
 
 
 class TemplateConfig(_Strict):

@@ -188,23 +188,26 @@ def make_tie(cfg: TieConfig) -> ClothTemplate:
     y = Wc * half
     vertices = np.stack([x - L / 2, y, np.zeros_like(x)], axis=-1).reshape(-1, 3)
     uv = np.stack([S / L, (Wc + 1) / 2], axis=-1).reshape(-1, 2)
-    faces = _grid_faces(rows, cols)
     midline = np.arange(rows) * cols + cols // 2
     arc = np.linspace(0.0, L, rows)  # midline is straight at rest: arc length = s
     keypoints = midline[_nearest_by_arclength(arc, np.asarray(cfg.keypoint_fractions) * L)]
     cand_rows = np.unique(np.round(np.linspace(0, rows - 1, cfg.num_candidates)).astype(np.int64))
-    candidates = midline[cand_rows]
+    meta = {"length": L, "wide_width": cfg.wide_width, "narrow_width": cfg.narrow_width}
+    return _grid_template("tie", vertices, uv, rows, cols, keypoints, midline[cand_rows], meta)
+
+
+def _grid_template(name, vertices, uv, rows, cols, keypoints, candidates, meta) -> ClothTemplate:
     return ClothTemplate(
-        name="tie",
+        name=name,
         vertices=vertices,
         uv=uv,
-        faces=faces,
+        faces=_grid_faces(rows, cols),
         rows=rows,
         cols=cols,
-        midline=midline,
-        keypoints=keypoints,
-        candidates=candidates,
-        meta={"length": L, "wide_width": cfg.wide_width, "narrow_width": cfg.narrow_width},
+        midline=np.arange(rows) * cols + cols // 2,
+        keypoints=np.asarray(keypoints, dtype=np.int64),
+        candidates=np.asarray(candidates, dtype=np.int64),
+        meta=meta,
     )
 
 
@@ -216,23 +219,10 @@ def make_towel(cfg: TowelConfig) -> ClothTemplate:
     U, V = np.meshgrid(u, v, indexing="ij")
     vertices = np.stack([(U - 0.5) * cfg.length, (V - 0.5) * cfg.width, np.zeros_like(U)], -1).reshape(-1, 3)
     uv = np.stack([U, V], axis=-1).reshape(-1, 2)
-    faces = _grid_faces(rows, cols)
-    midline = np.arange(rows) * cols + cols // 2
     idx = np.arange(rows * cols).reshape(rows, cols)
-    centre = idx[rows // 2, cols // 2]
-    keypoints = np.array([idx[0, 0], idx[0, -1], idx[-1, -1], idx[-1, 0], centre])
-    tpl = ClothTemplate(
-        name="towel",
-        vertices=vertices,
-        uv=uv,
-        faces=faces,
-        rows=rows,
-        cols=cols,
-        midline=midline,
-        keypoints=keypoints,
-        candidates=np.empty(0, dtype=np.int64),
-        meta={"length": cfg.length, "width": cfg.width},
-    )
+    keypoints = [idx[0, 0], idx[0, -1], idx[-1, -1], idx[-1, 0], idx[rows // 2, cols // 2]]
+    meta = {"length": cfg.length, "width": cfg.width}
+    tpl = _grid_template("towel", vertices, uv, rows, cols, keypoints, [], meta)
     loop = tpl.boundary_loop()
     if cfg.num_candidates > len(loop):
         raise ValueError(f"towel: num_candidates ({cfg.num_candidates}) exceeds border vertices ({len(loop)})")
