@@ -106,6 +106,38 @@ class TemplateConfig(_Strict):
     towel: TowelConfig = TowelConfig()
 
 
+class MaterialConfig(_Strict):
+    """Cloth material for the simulator (Newton VBD). Stiffnesses as Newton defines them."""
+
+    density: float = Field(0.6, gt=0, description="areal density, kg/m² (a 50 g tie)")
+    tri_ke: float = Field(1e4, gt=0, description="membrane stretch stiffness")
+    tri_ka: float = Field(1e4, gt=0, description="membrane area stiffness")
+    tri_kd: float = Field(1e-5, ge=0, description="membrane damping")
+    bending: float = Field(5e-4, gt=0, description="bending stiffness B, N·m; edge_ke = B / edge length")
+    edge_kd: float = Field(1e-6, ge=0, description="bending damping")
+    friction: float = Field(0.6, ge=0, description="cloth–table friction coefficient")
+
+
+class SimConfig(_Strict):
+    """Time stepping and contact handling of :class:`tiebot.cloth.sim.ClothSim`."""
+
+    dt: float = Field(1 / 150, gt=0, description="time step, s")
+    iterations: int = Field(10, ge=1, description="VBD iterations per step")
+    self_contact_margin: float = Field(0.003, gt=0, description="self-contact interaction distance, m")
+    self_contact_gap: float = Field(0.002, ge=0, description="extra detection distance, m")
+    contact_filter_rings: int = Field(1, ge=1, le=3, description="ignore self-contacts this many rings apart or closer")
+    vertex_contact_buffer: int = Field(64, ge=8)
+    edge_contact_buffer: int = Field(128, ge=8)
+    bvh_rebuild_interval: int = Field(10, ge=1, description="steps between BVH rebuilds")
+    particle_radius: float = Field(0.002, gt=0, description="radius for cloth–table contact, m")
+    table_contact_ke: float = Field(1e5, gt=0, description="cloth–table contact stiffness; 1e3 let a dragged tie sink 4 mm")
+    table_contact_kd: float = Field(1e-2, ge=0)
+    max_speed: float = Field(0.4, gt=0, description="grasped-region speed along paths, m/s")
+    max_angular_speed: float = Field(2.0, gt=0, description="grasped-region turn rate, rad/s")
+    settle_speed: float = Field(0.003, gt=0, description="settled when the mean vertex speed is below this, m/s")
+    settle_max_steps: int = Field(450, ge=1)
+
+
 class RenderConfig(_Strict):
     """Colours are 8-bit RGB. The texture pattern is seeded from the top-level seed."""
 
@@ -122,9 +154,12 @@ class Config(_Strict):
 
     profile: str = "cpu"
     seed: int = Field(0, ge=0)
-    device: Literal["cpu", "cuda"] = "cpu"
+    device: Literal["cpu", "cuda", "auto"] = Field("cpu", description="simulator device; auto = cuda when present")
     camera: CameraConfig = CameraConfig()
     template: TemplateConfig = TemplateConfig()
+    sim: SimConfig = SimConfig()
+    tie_material: MaterialConfig = MaterialConfig()
+    towel_material: MaterialConfig = MaterialConfig(density=0.3, bending=1e-5, tri_ke=5e3, tri_ka=5e3, friction=0.7)
     render: RenderConfig = RenderConfig()
     profiles: dict[str, dict[str, Any]] = Field(default_factory=dict)
 

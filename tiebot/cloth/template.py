@@ -103,6 +103,17 @@ class ClothTemplate:
         d = np.linalg.norm(self.vertices - self.vertices[vertex], axis=1)
         return np.union1d(ring, np.flatnonzero(d <= radius))
 
+    def grasp_rows(self, vertex: int, half_rows: int = 1) -> np.ndarray:
+        """Every vertex of the rows within ``half_rows`` of ``vertex``'s row: a gripper closed
+        across the whole width of a narrow cloth such as a tie.
+
+        A patch that holds only part of a row leaves free vertices of that row between pinned
+        ones; turning the grasp then pinches them into a crease that intersects itself.
+        """
+        r = vertex // self.cols
+        lo, hi = max(0, r - half_rows), min(self.rows - 1, r + half_rows)
+        return np.arange(lo * self.cols, (hi + 1) * self.cols)
+
     @property
     def candidate_rings(self) -> list[np.ndarray]:
         return [self.one_ring(int(c)) for c in self.candidates]
