@@ -24,3 +24,29 @@ stages:
     metrics:
       - reports/metrics/template.json:
           cache: false
+  demo:
+    cmd: tiebot demo --params params.yaml --out data/demo --reports reports
+    deps:
+      - tiebot/cli.py
+      - tiebot/config.py
+      - tiebot/cloth
+      - tiebot/demo
+      - tiebot/io
+      - tiebot/render
+      - tiebot/stages/demo.py
+    params:
+      - profile
+      - profiles
+      - seed
+      - device
+      - camera
+      - sim
+      - demo
+      - render
+    outs:
+      - data/demo
+      - reports/demo:
+          cache: false
+    metrics:
+      - reports/metrics/demo.json:
+          cache: false

@@ -34,6 +34,51 @@ template:
     cols: 15
     num_candidates: 40
 
+sim:                    # Newton SolverVBD (tiebot/cloth/sim.py)
+  dt: 0.0033333333      # s, ≈ 1/300 (see docs/demo.md: the scripted knot is sensitive to dt)
+  iterations: 10
+  self_contact_margin: 0.003
+  self_contact_gap: 0.002
+  contact_filter_rings: 1   # the default 2 leaves intersections in tight creases
+  vertex_contact_buffer: 64
+  edge_contact_buffer: 128
+  bvh_rebuild_interval: 10
+  particle_radius: 0.002
+  table_contact_ke: 100000.0
+  table_contact_kd: 0.01
+  max_speed: 0.4        # m/s, grasped regions along paths
+  max_angular_speed: 2.0
+  settle_speed: 0.003   # m/s, mean vertex speed
+  settle_max_steps: 450
+
+tie_material:           # the estimator's tie (the demo's tie differs on purpose)
+  density: 0.55         # kg/m²
+  tri_ke: 10000.0
+  tri_ka: 10000.0
+  tri_kd: 0.00001
+  bending: 0.0004       # N·m
+  edge_kd: 0.000001
+  friction: 0.6
+
+towel_material:
+  density: 0.28
+  tri_ke: 5000.0
+  tri_ka: 5000.0
+  tri_kd: 0.00001
+  bending: 0.000008
+  edge_kd: 0.000001
+  friction: 0.7
+
+demo:                   # synthetic demonstrations (stage demo)
+  cases: [knot, flip, ring_lift, fold, towel]
+  tie: {length: 1.45, wide_width: 0.085, narrow_width: 0.035, rows: 71, cols: 5}
+  tie_material: {density: 0.6, tri_ke: 10000.0, tri_ka: 10000.0, tri_kd: 0.00001, bending: 0.0005, edge_kd: 0.000001, friction: 0.6}
+  towel: {width: 0.45, length: 0.75, rows: 21, cols: 13}
+  towel_material: {density: 0.3, tri_ke: 5000.0, tri_ka: 5000.0, tri_kd: 0.00001, bending: 0.00001, edge_kd: 0.000001, friction: 0.7}
+  frame_interval: 0.15  # s of simulated time between recorded frames
+  check_interval: 10    # steps between self-intersection checks
+  workers: 2            # parallel processes (one per core)
+
 render:
   texture_size: 1024
   front_color: [178, 34, 40]
@@ -44,7 +89,11 @@ render:
 
 profiles:
   paper:                # deep-merged over the values above when profile: paper
-    device: cuda
+    device: auto
+    demo:
+      tie: {rows: 141, cols: 9}
+      towel: {rows: 41, cols: 25}
+      frame_interval: 0.05
     template:
       tie:
         rows: 157

@@ -64,13 +64,17 @@ def test_cli_reports_bad_params(tmp_path, capsys):
     assert "template.tie.colz" in capsys.readouterr().err
 
 
+# The drivers are tested on the quick `template` stage; the demo stage has its own test, and
+# `make pipeline` runs the whole DAG.
+
+
 def test_dvc_repro_runs_then_is_a_noop(project):
     env = _env()
-    run = subprocess.run([str(BIN / "dvc"), "repro"], cwd=project, env=env, capture_output=True, text=True)
+    run = subprocess.run([str(BIN / "dvc"), "repro", "template"], cwd=project, env=env, capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
     assert (project / "data/templates/views.mcap").exists()
     t0 = time.perf_counter()
-    again = subprocess.run([str(BIN / "dvc"), "repro"], cwd=project, env=env, capture_output=True, text=True)
+    again = subprocess.run([str(BIN / "dvc"), "repro", "template"], cwd=project, env=env, capture_output=True, text=True)
     elapsed = time.perf_counter() - t0
     assert again.returncode == 0, again.stdout + again.stderr
     assert "didn't change, skipping" in again.stdout and "Running stage" not in again.stdout
@@ -81,7 +85,7 @@ def test_prefect_flow_runs_and_caches(project):
     env = _env()
     env["PREFECT_HOME"] = str(project / ".prefect")
     env.pop("PREFECT_API_URL", None)
-    cmd = [sys.executable, "flows/pipeline.py"]
+    cmd = [sys.executable, "flows/pipeline.py", "--stages", "template"]
     first = subprocess.run(cmd, cwd=project, env=env, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stdout + first.stderr
     out = project / "data/templates/tie.ply"

@@ -27,9 +27,25 @@ def _add_template(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for figures and metrics")
 
 
+def _demo(args: argparse.Namespace) -> dict:
+    from tiebot.stages import demo
+
+    cfg = load(args.params)
+    if args.cases:
+        cfg = cfg.model_copy(update={"demo": cfg.demo.model_copy(update={"cases": tuple(args.cases)})})
+    return demo.run(cfg, out_dir=args.out, report_dir=args.reports)
+
+
+def _add_demo(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("data/demo"), help="folder for <case>.mcap")
+    p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for contact sheets and metrics")
+    p.add_argument("--cases", nargs="*", help="only these cases (default: demo.cases in params)")
+
+
 # name -> (help, argument adder, runner)
 STAGES: dict[str, tuple[str, Callable, Callable]] = {
     "template": ("tie and towel template meshes (PLY with UV) and their rendered RGB-D views", _add_template, _template),
+    "demo": ("synthetic demonstrations (knot, HFM test cases, towel) with ground truth", _add_demo, _demo),
 }
 
 

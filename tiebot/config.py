@@ -121,7 +121,9 @@ class MaterialConfig(_Strict):
 class SimConfig(_Strict):
     """Time stepping and contact handling of :class:`tiebot.cloth.sim.ClothSim`."""
 
-    dt: float = Field(1 / 150, gt=0, description="time step, s")
+    # ≈ 1/300 s: 1/150 let the knot's tuck intersect. Written out, as verified: the scripted
+    # knot is chaotic in dt (docs/demo.md).
+    dt: float = Field(0.0033333333, gt=0, description="time step, s")
     iterations: int = Field(10, ge=1, description="VBD iterations per step")
     self_contact_margin: float = Field(0.003, gt=0, description="self-contact interaction distance, m")
     self_contact_gap: float = Field(0.002, ge=0, description="extra detection distance, m")
@@ -149,6 +151,21 @@ class RenderConfig(_Strict):
     view_margin: float = Field(1.15, ge=1.0, description="template views: frame the bounding box with this margin")
 
 
+class DemoConfig(_Strict):
+    """The synthetic demonstrations (stage ``demo``). The demo's cloth deliberately differs
+    from the estimator's template (``template``, ``tie_material``) in resolution and material,
+    so that estimation is never tested on its own model."""
+
+    cases: tuple[Literal["knot", "flip", "ring_lift", "fold", "towel"], ...] = ("knot", "flip", "ring_lift", "fold", "towel")
+    tie: TieConfig = TieConfig(rows=71, cols=5)
+    tie_material: MaterialConfig = MaterialConfig()
+    towel: TowelConfig = TowelConfig(rows=21, cols=13)
+    towel_material: MaterialConfig = MaterialConfig(density=0.3, bending=1e-5, tri_ke=5e3, tri_ka=5e3, friction=0.7)
+    frame_interval: float = Field(0.15, gt=0, description="simulated seconds between recorded frames")
+    check_interval: int = Field(10, ge=1, description="steps between self-intersection checks")
+    workers: int = Field(2, ge=1, description="cases simulated in parallel processes")
+
+
 class Config(_Strict):
     """The whole params.yaml, after the selected profile was merged in."""
 
@@ -158,8 +175,9 @@ class Config(_Strict):
     camera: CameraConfig = CameraConfig()
     template: TemplateConfig = TemplateConfig()
     sim: SimConfig = SimConfig()
-    tie_material: MaterialConfig = MaterialConfig()
-    towel_material: MaterialConfig = MaterialConfig(density=0.3, bending=1e-5, tri_ke=5e3, tri_ka=5e3, friction=0.7)
+    tie_material: MaterialConfig = MaterialConfig(density=0.55, bending=4e-4)
+    towel_material: MaterialConfig = MaterialConfig(density=0.28, bending=8e-6, tri_ke=5e3, tri_ka=5e3, friction=0.7)
+    demo: DemoConfig = DemoConfig()
     render: RenderConfig = RenderConfig()
     profiles: dict[str, dict[str, Any]] = Field(default_factory=dict)
 

@@ -44,7 +44,7 @@ def test_strip_passing_through_itself_is_found(tie):
 def test_two_sheets_crossing_count():
     sq = _square()
     a = sq.vertices
-    b = sq.vertices[:, [0, 2, 1]] + [0.0, 0.0, 0.0]  # the same square stood up in the xz plane
+    b = sq.vertices[:, [0, 2, 1]] + [0.013, 0.007, 0.011]  # the square stood up across the first
     v = np.vstack([a, b])
     f = np.vstack([sq.faces, sq.faces + len(a)])
     assert count_self_intersections(v, f) > 0
@@ -93,3 +93,16 @@ def test_merge_distance_collapses_doubled_strand():
     pts = np.vstack([out, back])
     assert len(gauss_code(pts)) > 5
     assert len(gauss_code(pts, merge_distance=1.5)) == 1
+
+
+def test_coplanar_neighbours_on_a_table_are_not_intersections():
+    # Two coplanar triangles side by side, close but apart (Open3D alone flags such pairs).
+    v = np.array([[-0.1243, 0.0, 0.002], [-0.1036, 0.0, 0.002], [-0.1243, 0.0167, 0.002],
+                  [-0.1036, -0.0164, 0.002], [-0.0829, -0.0161, 0.002], [-0.0829, 0.0, 0.002]])
+    f = np.array([[0, 1, 2], [3, 4, 5]])
+    assert count_self_intersections(v, f) == 0
+    # Overlapping coplanar triangles do intersect.
+    v2 = v.copy()
+    v2[3:, 0] -= 0.03
+    v2[3:, 1] += 0.01
+    assert count_self_intersections(v2, f) == 1

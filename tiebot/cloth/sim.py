@@ -41,6 +41,8 @@ def _import_newton():
         import warp as wp
 
         wp.config.quiet = True
+        # Warp reports every kernel-module load at INFO level; keep its log to warnings.
+        wp.config.log_level = max(getattr(wp.config, "log_level", 30), 30)
         import newton
 
         _wp, _newton = wp, newton
@@ -120,6 +122,8 @@ class ClothSim:
         device: ``"cpu"``, ``"cuda"`` or ``"auto"``.
         initial: start positions, (V, 3) for every world or (num_worlds, V, 3); default: the
             template's rest shape lifted to ``particle_radius`` above the table.
+        self_contact: particle self-contact (off only to measure its cost: without it the
+            cloth passes through itself).
     """
 
     def __init__(
@@ -130,6 +134,7 @@ class ClothSim:
         num_worlds: int = 1,
         device: str = "cpu",
         initial: np.ndarray | None = None,
+        self_contact: bool = True,
     ):
         wp, newton = _import_newton()
         self.template, self.material, self.cfg = template, material, sim
@@ -168,7 +173,7 @@ class ClothSim:
         self.solver = newton.solvers.SolverVBD(
             self.model,
             iterations=sim.iterations,
-            particle_enable_self_contact=True,
+            particle_enable_self_contact=self_contact,
             particle_self_contact_margin=sim.self_contact_margin,
             particle_self_contact_gap=sim.self_contact_gap,
             particle_topological_contact_filter_threshold=sim.contact_filter_rings,
@@ -206,6 +211,13 @@ class ClothSim:
             if zero_velocity:
                 st.particle_qd.zero_()
         self.solver.rebuild_bvh(self.state_0)
+
+    def set_state(self, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """Overwrite positions and velocities (as (V, 3) or (num_worlds, V, 3)) exactly."""
+        self.set_positions(positions)
+        qd = np.broadcast_to(np.asarray(velocities, dtype=np.float32), (self.num_worlds, self.nv, 3)).reshape(-1, 3)
+        self.state_0.particle_qd.assign(qd)
+        self.state_1.particle_qd.assign(qd)
 
     def mean_speed(self) -> np.ndarray:
         """Mean speed (m/s) of the free vertices of each world."""

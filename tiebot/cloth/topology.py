@@ -1,8 +1,11 @@
 """Geometry checks used for validity and success: self-intersections and knot diagrams.
 
 * :func:`self_intersections` finds pairs of triangles of one mesh that pass through each
-  other, ignoring pairs that share a vertex (adjacent triangles always touch). It uses
-  Open3D's triangle–triangle tests with a bounding-box broad phase.
+  other, ignoring pairs that share a vertex (adjacent triangles always touch): a vectorised
+  bounding-box broad phase, then a separating-axis test with a tolerance. Written here
+  because Open3D's ``get_self_intersecting_triangles`` (used first) reported coplanar
+  triangles lying side by side — a cloth resting flat on a table — as intersecting, and
+  because the check must be deterministic: the demo's retries depend on it.
 * :func:`gauss_code` projects a tie's midline onto the table and lists its crossings in
   order along the tie, each marked over or under: the Gauss code of the knot diagram.
 """
@@ -14,20 +17,76 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def self_intersections(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Pairs (K, 2) of triangle indices that intersect, among triangles sharing no vertex."""
-    import open3d as o3d
+def self_intersections(vertices: np.ndarray, faces: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+    """Pairs (K, 2) of triangle indices that intersect, among triangles sharing no vertex.
 
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(np.asarray(vertices, dtype=np.float64)),
-        o3d.utility.Vector3iVector(np.asarray(faces, dtype=np.int32)),
-    )
-    pairs = np.asarray(mesh.get_self_intersecting_triangles(), dtype=np.int64).reshape(-1, 2)
+    Args:
+        vertices: (V, 3) positions, m.
+        faces: (F, 3) triangles.
+        tol: overlap (m) below which two triangles count as touching, not intersecting.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    tri = v[faces]
+    lo, hi = tri.min(axis=1) - tol, tri.max(axis=1) + tol
+    pairs = []
+    n = len(faces)
+    # Broad phase: bounding-box overlap, in row blocks to bound memory (n² / 2 pairs).
+    block = max(1, 2_000_000 // max(n, 1))
+    for start in range(0, n, block):
+        rows = np.arange(start, min(n, start + block))
+        ov = np.all((lo[rows, None, :] <= hi[None, :, :]) & (hi[rows, None, :] >= lo[None, :, :]), axis=2)
+        ov &= np.arange(n)[None, :] > rows[:, None]
+        i, j = np.nonzero(ov)
+        pairs.append(np.stack([rows[i], j], axis=1))
+    pairs = np.concatenate(pairs) if pairs else np.empty((0, 2), dtype=np.int64)
     if len(pairs) == 0:
         return pairs
     fa, fb = faces[pairs[:, 0]], faces[pairs[:, 1]]
     shares = (fa[:, :, None] == fb[:, None, :]).any(axis=(1, 2))
-    return np.sort(pairs[~shares], axis=1)
+    pairs = pairs[~shares]
+    real = _overlapping(tri[pairs[:, 0]], tri[pairs[:, 1]], tol)
+    return pairs[real]
+
+
+def _overlapping(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
+    """True where triangles A, B (K, 3, 3) interpenetrate by more than ``tol`` (m), not touch.
+
+    Separating-axis test: non-coplanar triangles must each straddle the other's plane and
+    overlap along every edge-cross-edge axis; coplanar ones must overlap along every in-plane
+    edge normal.
+    """
+
+    def unit(x):
+        n = np.linalg.norm(x, axis=-1, keepdims=True)
+        return np.where(n > 1e-15, x / np.where(n > 1e-15, n, 1.0), 0.0), n[..., 0] > 1e-15
+
+    def depth(u):
+        pa = np.einsum("kij,kj->ki", A, u)
+        pb = np.einsum("kij,kj->ki", B, u)
+        return np.minimum(pa.max(1), pb.max(1)) - np.maximum(pa.min(1), pb.min(1))
+
+    ea = np.roll(A, -1, axis=1) - A
+    eb = np.roll(B, -1, axis=1) - B
+    na, _ = unit(np.cross(ea[:, 0], ea[:, 1]))
+    nb, _ = unit(np.cross(eb[:, 0], eb[:, 1]))
+    da = np.einsum("kij,kj->ki", B - A[:, :1], na)  # B's vertices above/below A's plane
+    db = np.einsum("kij,kj->ki", A - B[:, :1], nb)
+    coplanar = np.abs(da).max(1) <= tol
+    straddle = (da.min(1) < -tol) & (da.max(1) > tol) & (db.min(1) < -tol) & (db.max(1) > tol)
+    cross_ok = np.ones(len(A), dtype=bool)
+    for i in range(3):
+        for j in range(3):
+            u, ok = unit(np.cross(ea[:, i], eb[:, j]))
+            # An axis along a face normal gives that face zero width: the straddle test covers it.
+            ok &= (np.abs((u * na).sum(1)) < 1 - 1e-9) & (np.abs((u * nb).sum(1)) < 1 - 1e-9)
+            cross_ok &= ~ok | (depth(u) > tol)
+    plane_ok = np.ones(len(A), dtype=bool)
+    for n, e in ((na, ea), (nb, eb)):
+        for i in range(3):
+            u, ok = unit(np.cross(n, e[:, i]))
+            plane_ok &= ~ok | (depth(u) > tol)
+    return np.where(coplanar, plane_ok, straddle & cross_ok)
 
 
 def count_self_intersections(vertices: np.ndarray, faces: np.ndarray) -> int:

@@ -1,0 +1,1 @@
+"""Scripted synthetic demonstrations (the pipeline's embedded default input)."""
