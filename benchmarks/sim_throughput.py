@@ -31,8 +31,6 @@ def measure(tpl, cfg: Config, worlds: int, self_contact: bool, device: str, seco
     sim = ClothSim(tpl, cfg.tie_material, cfg.sim, num_worlds=worlds, device=device, self_contact=self_contact)
     region = tpl.grasp_rows(int(tpl.candidates[30]))
     grasps = [sim.grasp(region, world=w) for w in range(worlds)]
-    for g in grasps:
-        g.centre = g.centre + [0.0, 0.0, 0.0]
     sim.step(3)  # warm-up: kernel loading, first BVH
     rates = []
     t_end = time.perf_counter() + seconds

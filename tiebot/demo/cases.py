@@ -64,7 +64,7 @@ def _fold(tpl: ClothTemplate) -> list[PhaseSpec]:
 def _towel(tpl: ClothTemplate) -> list[PhaseSpec]:
     idx = np.arange(tpl.num_vertices).reshape(tpl.rows, tpl.cols)
     corner = {k: tuple(int(i) for i in tpl.grasp_region(int(v), radius=0.03)) for k, v in
-              {"00": idx[0, 0], "r0": idx[-1, 0], "0c": idx[0, -1], "rc": idx[-1, -1]}.items()}
+              {"00": idx[0, 0], "r0": idx[-1, 0]}.items()}
     half_w = 0.5 * float(np.ptp(tpl.vertices[:, 1]))
     half_l = 0.5 * float(np.ptp(tpl.vertices[:, 0]))
 
