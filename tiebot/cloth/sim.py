@@ -187,7 +187,6 @@ class ClothSim:
         self._active_flag = int(newton.ParticleFlags.ACTIVE)
         self._pin = _pin_kernel()
         self.grasps: list[Grasp] = []
-        self._pin_cache = None
         self.steps = 0
         if initial is not None:
             self.set_positions(initial)
@@ -271,12 +270,16 @@ class ClothSim:
         for _ in range(n):
             held = [g for g in self.grasps if g.active]
             if held:
-                idx, tgt = self._pin_buffers(held)
-                tgt.assign(np.concatenate([g.targets() for g in held]).astype(np.float32))
+                idx = np.concatenate([g.particles for g in held]).astype(np.int32)
+                tgt = np.concatenate([g.targets() for g in held]).astype(np.float32)
                 wp.launch(
                     self._pin,
-                    dim=idx.shape[0],
-                    inputs=[idx, tgt, 1.0 / self.cfg.dt],
+                    dim=len(idx),
+                    inputs=[
+                        wp.array(idx, dtype=wp.int32, device=self.device),
+                        wp.array(tgt, dtype=wp.vec3, device=self.device),
+                        1.0 / self.cfg.dt,
+                    ],
                     outputs=[self.state_0.particle_q, self.state_1.particle_q, self.state_0.particle_qd, self.state_1.particle_qd],
                     device=self.device,
                 )
@@ -288,20 +291,6 @@ class ClothSim:
                 self.solver.rebuild_bvh(self.state_0)
             if observer is not None:
                 observer(self)
-
-    def _pin_buffers(self, held: list[Grasp]):
-        """Device arrays of the pinned particles and their targets, allocated only when the
-        set of held grasps changes (not on every step)."""
-        wp, _ = _import_newton()
-        key = tuple(id(g) for g in held)
-        if self._pin_cache is None or self._pin_cache[0] != key:
-            idx = np.concatenate([g.particles for g in held]).astype(np.int32)
-            self._pin_cache = (
-                key,
-                wp.array(idx, dtype=wp.int32, device=self.device),
-                wp.zeros(len(idx), dtype=wp.vec3, device=self.device),
-            )
-        return self._pin_cache[1], self._pin_cache[2]
 
     def move(
         self,
