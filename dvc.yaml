@@ -50,3 +50,56 @@ stages:
     metrics:
       - reports/metrics/demo.json:
           cache: false
+  segment:
+    cmd: tiebot segment --params params.yaml --input data/demo --out data/segment --reports reports
+    deps:
+      - data/demo
+      - tiebot/cli.py
+      - tiebot/config.py
+      - tiebot/eval
+      - tiebot/io
+      - tiebot/nets
+      - tiebot/perception
+      - tiebot/render
+      - tiebot/stages/segment.py
+    params:
+      - profile
+      - profiles
+      - seed
+      - demo.cases
+      - segment
+    outs:
+      - data/segment
+      - reports/segment:
+          cache: false
+    metrics:
+      - reports/metrics/segment.json:
+          cache: false
+  match:
+    cmd: tiebot match --params params.yaml --input data/segment --truth data/demo --out data/match --reports reports
+    deps:
+      - data/demo
+      - data/segment
+      - tiebot/cli.py
+      - tiebot/config.py
+      - tiebot/cloth/material.py
+      - tiebot/cloth/template.py
+      - tiebot/eval
+      - tiebot/io
+      - tiebot/nets
+      - tiebot/perception
+      - tiebot/render
+      - tiebot/stages/match.py
+    params:
+      - profile
+      - profiles
+      - seed
+      - demo
+      - match
+    outs:
+      - data/match
+      - reports/match:
+          cache: false
+    metrics:
+      - reports/metrics/match.json:
+          cache: false

@@ -87,6 +87,41 @@ render:
   side_offset: 0.0003
   view_margin: 1.15
 
+segment:                # stage segment (tiebot/perception/segment.py); pixels and metres
+  method: classical     # classical (no weights) | sam (needs weights: a local checkpoint path)
+  weights: null
+  model_type: vit_b
+  prompt: null          # e.g. {box: [u0, v0, u1, v1]} or {points: [[u, v]]}: where the tie is in frame 0
+  plane_threshold: 0.004
+  plane_iterations: 500
+  seed_height: 0.0015   # first frame: tie pixels stand this far above the table plane
+  max_first_height: 0.03
+  first_region_share: 0.2
+  table_components: 3
+  table_sigma: 4.0
+  depth_edge: 0.005     # a depth jump this large separates objects (a hand from the tie it holds)
+  fb_tolerance: 1.5
+  keep_overlap: 0.3
+  max_tie_height: 0.25  # regions reaching higher are arms
+  tie_components: 4
+  tie_sigma: 3.0
+  refit_every: 5
+  recover_radius: 40
+  recover_share: 0.7
+  min_region: 20
+  min_area: 60
+  sample_every: 2
+
+match:                  # stage match (tiebot/perception/match.py)
+  method: flow          # flow (OpenCV DIS, no weights) | loftr (kornia; needs weights)
+  weights: null
+  grid_step: 3
+  fb_tolerance: 1.0
+  depth_edge: 0.006
+  neighbours: 12
+  motion_tolerance: 0.004
+  max_matches: 2000
+
 profiles:
   paper:                # deep-merged over the values above when profile: paper
     device: auto

@@ -50,6 +50,8 @@ def make_frames(calib: Calibration, n: int = 3, seed: int = 0) -> list[Frame]:
                 keypoints=kp,
                 mesh=(verts, faces),
                 mesh_gt=(verts + 0.01, faces),
+                mask_gt=depth < 1.0,
+                uv_gt=np.where((depth < 1.0)[..., None], rng.uniform(0, 1, depth.shape + (2,)), np.nan).astype(np.float32),
             )
         )
     return frames

@@ -42,10 +42,47 @@ def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cases", nargs="*", help="only these cases (default: demo.cases in params)")
 
 
+def _cases(cfg, args):
+    return tuple(args.cases) if args.cases else None
+
+
+def _segment(args: argparse.Namespace) -> dict:
+    from tiebot.stages import segment
+
+    cfg = load(args.params)
+    return segment.run(cfg, in_dir=args.input, out_dir=args.out, report_dir=args.reports, cases=_cases(cfg, args))
+
+
+def _add_segment(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--input", type=Path, default=Path("data/demo"), help="folder of <case>.mcap recordings")
+    p.add_argument("--out", type=Path, default=Path("data/segment"), help="folder for <case>.mcap with masks and points")
+    p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for CSVs, figures and metrics")
+    p.add_argument("--cases", nargs="*", help="only these recordings (default: demo.cases in params)")
+
+
+def _match(args: argparse.Namespace) -> dict:
+    from tiebot.stages import match
+
+    cfg = load(args.params)
+    return match.run(
+        cfg, in_dir=args.input, demo_dir=args.truth, out_dir=args.out, report_dir=args.reports, cases=_cases(cfg, args)
+    )
+
+
+def _add_match(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--input", type=Path, default=Path("data/segment"), help="folder of segmented <case>.mcap")
+    p.add_argument("--truth", type=Path, default=Path("data/demo"), help="folder of recordings with ground truth, if any")
+    p.add_argument("--out", type=Path, default=Path("data/match"), help="folder for <case>.mcap with matches")
+    p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for CSVs, figures and metrics")
+    p.add_argument("--cases", nargs="*", help="only these recordings (default: demo.cases in params)")
+
+
 # name -> (help, argument adder, runner)
 STAGES: dict[str, tuple[str, Callable, Callable]] = {
     "template": ("tie and towel template meshes (PLY with UV) and their rendered RGB-D views", _add_template, _template),
     "demo": ("synthetic demonstrations (knot, HFM test cases, towel) with ground truth", _add_demo, _demo),
+    "segment": ("tie masks and segmented point clouds in every frame of a recording", _add_segment, _segment),
+    "match": ("frame-to-frame 2-D matches on the tie, lifted to 3-D point pairs", _add_match, _match),
 }
 
 

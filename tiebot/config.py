@@ -166,6 +166,54 @@ class DemoConfig(_Strict):
     workers: int = Field(2, ge=1, description="cases simulated in parallel processes")
 
 
+class PromptConfig(_Strict):
+    """Where the tie is in the first frame, overriding automatic detection (pixels, (u, v))."""
+
+    box: tuple[float, float, float, float] | None = Field(None, description="u0 v0 u1 v1, the tie lies inside")
+    points: tuple[tuple[float, float], ...] | None = Field(None, description="(u, v) pixels on the tie")
+
+
+class SegmentConfig(_Strict):
+    """Stage ``segment`` (tiebot/perception/segment.py). Lengths in m, image sizes in pixels."""
+
+    method: Literal["classical", "sam"] = "classical"
+    weights: str | None = Field(None, description="SAM-family checkpoint on local disk (method: sam)")
+    model_type: str = Field("vit_b", description="SAM registry key of the checkpoint (method: sam)")
+    prompt: PromptConfig | None = None
+    plane_threshold: float = Field(0.004, gt=0, description="RANSAC inlier distance to the table plane, m")
+    plane_iterations: int = Field(500, ge=10)
+    seed_height: float = Field(0.0015, gt=0, description="first frame: the tie stands this far above the plane, m")
+    max_first_height: float = Field(0.03, gt=0, description="first frame: higher points are not the tie (hands), m")
+    first_region_share: float = Field(0.2, gt=0, le=1, description="first frame: regions this large next to the largest are tie too")
+    table_components: int = Field(3, ge=1, le=10, description="Gaussians in the table's colour model (Lab)")
+    table_sigma: float = Field(4.0, gt=0, description="colour within this Mahalanobis distance is table-like")
+    depth_edge: float = Field(0.005, gt=0, description="depth jump between neighbours that separates objects, m")
+    fb_tolerance: float = Field(1.5, gt=0, description="flow carrying the previous mask: round trip error allowed, px")
+    keep_overlap: float = Field(0.3, gt=0, le=1, description="share of a region on the previous mask to keep it")
+    max_tie_height: float = Field(0.25, gt=0, description="regions reaching higher above the table are arms, m")
+    tie_components: int = Field(4, ge=1, le=10, description="Gaussians in the tie's colour model (Lab)")
+    tie_sigma: float = Field(3.0, gt=0, description="colour within this Mahalanobis distance is tie-like")
+    refit_every: int = Field(5, ge=1, description="frames between refits of the tie's colour model")
+    recover_radius: int = Field(40, ge=0, description="lost regions this close to the last mask may come back, px")
+    recover_share: float = Field(0.7, gt=0, le=1, description="share of tie-coloured pixels to bring a region back")
+    min_region: int = Field(20, ge=1, description="smallest region brought back, px")
+    min_area: int = Field(60, ge=1, description="fewer tie pixels: the frame is flagged as occluded")
+    sample_every: int = Field(2, ge=1, description="points: lift every n-th masked pixel (both directions)")
+
+
+class MatchConfig(_Strict):
+    """Stage ``match`` (tiebot/perception/match.py). Lengths in m, image distances in pixels."""
+
+    method: Literal["flow", "loftr"] = "flow"
+    weights: str | None = Field(None, description="LoFTR checkpoint on local disk (method: loftr)")
+    grid_step: int = Field(3, ge=1, description="flow: one match candidate every n pixels of the mask")
+    fb_tolerance: float = Field(1.0, gt=0, description="forward-backward round trip error allowed, px")
+    depth_edge: float = Field(0.006, gt=0, description="reject where depth within 1 px varies more, m")
+    neighbours: int = Field(12, ge=3, description="3-D neighbours a match's motion is compared with")
+    motion_tolerance: float = Field(0.004, gt=0, description="allowed 3-D motion difference to the neighbours' median, m")
+    max_matches: int = Field(2000, ge=1, description="keep at most this many (evenly subsampled)")
+
+
 class Config(_Strict):
     """The whole params.yaml, after the selected profile was merged in."""
 
@@ -179,6 +227,8 @@ class Config(_Strict):
     towel_material: MaterialConfig = MaterialConfig(density=0.28, bending=8e-6, tri_ke=5e3, tri_ka=5e3, friction=0.7)
     demo: DemoConfig = DemoConfig()
     render: RenderConfig = RenderConfig()
+    segment: SegmentConfig = SegmentConfig()
+    match: MatchConfig = MatchConfig()
     profiles: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
 

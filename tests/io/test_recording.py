@@ -33,7 +33,8 @@ def test_round_trip_every_topic(tmp_path, calib):
     for a, b in zip(frames, rec.frames):
         assert a.t_ns == b.t_ns
         assert _same(a.color, b.color) and _same(a.depth, b.depth)
-        assert np.array_equal(a.mask, b.mask)
+        assert np.array_equal(a.mask, b.mask) and np.array_equal(a.mask_gt, b.mask_gt)
+        assert np.array_equal(a.uv_gt, b.uv_gt, equal_nan=True)
         assert np.allclose(a.camera_pose, b.camera_pose)
         assert np.array_equal(a.points, b.points) and np.array_equal(a.point_colors, b.point_colors)
         assert np.array_equal(a.matches, b.matches)
@@ -64,6 +65,7 @@ def test_plain_mcap_reader_sees_foxglove_schemas(tmp_path, calib):
     assert by_topic["/tie/points"] == "foxglove.PointCloud"
     assert by_topic["/tie/mesh_gt"] == "foxglove.SceneUpdate"
     assert by_topic["/tie/keypoints"] == "foxglove.PosesInFrame"
+    assert by_topic["/tie/uv_gt"] == by_topic["/tie/mask_gt"] == "foxglove.RawImage"
 
 
 def test_writer_is_atomic(tmp_path, calib):

@@ -103,3 +103,37 @@ def test_demo_is_deterministic(outputs, tmp_path):
     assert all(np.array_equal(x.mesh_gt[0], y.mesh_gt[0]) for x, y in zip(a.frames, b.frames))
     digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
     assert digest(root / "data/flip.mcap") == digest(tmp_path / "data/flip.mcap")
+
+
+@pytest.fixture(scope="module")
+def perception(outputs):
+    from tiebot.stages import match, segment
+
+    root, cfg, _ = outputs
+    seg = segment.run(cfg, root / "data", root / "segment", root / "reports")
+    met = match.run(cfg, root / "segment", root / "data", root / "match", root / "reports")
+    return seg, met
+
+
+def test_segment_on_the_default_demo_meets_the_iou_targets(perception):
+    seg, _ = perception
+    # Issue 4: with hands occluding, mean IoU >= 0.95 and worst frame >= 0.85.
+    assert seg["_all"]["mean_iou"] >= 0.95, seg
+    assert seg["_all"]["min_iou"] >= 0.85, seg
+
+
+def test_match_on_the_default_demo_meets_count_and_precision(perception):
+    _, met = perception
+    # Issue 4: median matches per pair >= 150 at precision >= 95 % within 1 cm.
+    assert met["_all"]["median_matches"] >= 150, met
+    assert met["_all"]["precision_1cm"] >= 0.95, met
+
+
+def test_segment_is_deterministic(outputs, tmp_path):
+    from tiebot.stages import segment
+
+    root, cfg, _ = outputs
+    for k in (1, 2):
+        segment.run(cfg, root / "data", tmp_path / f"s{k}", tmp_path / f"r{k}", cases=("flip",))
+    digest = [hashlib.sha256((tmp_path / f"s{k}/flip.mcap").read_bytes()).hexdigest() for k in (1, 2)]
+    assert digest[0] == digest[1]

@@ -104,6 +104,14 @@ def decode_depth(msg) -> np.ndarray:
     return out
 
 
+def decode_float_image(msg, channels: int) -> np.ndarray:
+    """(H, W, channels) float32 from a ``32FC<channels>`` RawImage."""
+    if msg.encoding != f"32FC{channels}":
+        raise ValueError(f"image encoding {msg.encoding!r}, expected 32FC{channels}")
+    raw = _rows(bytes(msg.data), msg.height, msg.step, msg.width * 4 * channels)
+    return np.ascontiguousarray(raw).view("<f4").reshape(msg.height, msg.width, channels).astype(np.float32)
+
+
 def decode_mask(msg) -> np.ndarray:
     m = _rows(bytes(msg.data), msg.height, msg.step, msg.width).reshape(msg.height, msg.width)
     return m > 127

@@ -16,6 +16,8 @@ topic                       schema                          content
 ``/tie/keypoints``          foxglove.PosesInFrame           optional, oriented keypoints (world)
 ``/tie/mesh``               foxglove.SceneUpdate            optional, estimated mesh (world)
 ``/tie/mesh_gt``            foxglove.SceneUpdate            optional, ground-truth mesh (world)
+``/tie/mask_gt``            foxglove.RawImage               optional, ``mono8`` true visible cloth
+``/tie/uv_gt``              foxglove.RawImage               optional, ``32FC2`` true material UV
 ==========================  ==============================  =====================================
 
 File-level facts (case name, phase boundaries, generator parameters) are MCAP metadata
@@ -66,6 +68,8 @@ class Topics:
     keypoints: str = "/tie/keypoints"
     mesh: str = "/tie/mesh"
     mesh_gt: str = "/tie/mesh_gt"
+    mask_gt: str = "/tie/mask_gt"
+    uv_gt: str = "/tie/uv_gt"
 
 
 DEFAULT_TOPICS = Topics(color="/camera/color", depth="/camera/depth", calibration="/camera/calibration")
@@ -105,6 +109,9 @@ class Frame:
             pixel in frame t, and both lifted to ``world``.
         keypoints: (K, 4, 4) oriented keypoint poses in ``world``.
         mesh, mesh_gt: ((V, 3) vertices in ``world``, (F, 3) faces).
+        mask_gt: (H, W) bool, the true visible cloth pixels (synthetic recordings).
+        uv_gt: (H, W, 2) float32, the true material coordinate of each cloth pixel, NaN
+            elsewhere (synthetic recordings).
     """
 
     index: int
@@ -119,6 +126,8 @@ class Frame:
     keypoints: np.ndarray | None = None
     mesh: tuple[np.ndarray, np.ndarray] | None = None
     mesh_gt: tuple[np.ndarray, np.ndarray] | None = None
+    mask_gt: np.ndarray | None = None
+    uv_gt: np.ndarray | None = None
 
 
 @dataclass
@@ -200,8 +209,11 @@ class RecordingWriter:
             self._write(tp.camera_pose, m.transform_msg(frame.camera_pose, WORLD, c.frame_id, t), t)
         self._write(tp.color, m.image_msg(frame.color.astype(np.uint8), "rgb8", c.frame_id, t), t)
         self._write(tp.depth, m.image_msg(frame.depth.astype("<f4"), "32FC1", c.frame_id, t), t)
-        if frame.mask is not None:
-            self._write(tp.mask, m.image_msg(frame.mask.astype(np.uint8) * 255, "mono8", c.frame_id, t), t)
+        for topic, mask in ((tp.mask, frame.mask), (tp.mask_gt, frame.mask_gt)):
+            if mask is not None:
+                self._write(topic, m.image_msg(mask.astype(np.uint8) * 255, "mono8", c.frame_id, t), t)
+        if frame.uv_gt is not None:
+            self._write(tp.uv_gt, m.image_msg(frame.uv_gt.astype("<f4"), "32FC2", c.frame_id, t), t)
         if frame.points is not None:
             p = np.asarray(frame.points, np.float32).reshape(-1, 3)
             cols = {"x": p[:, 0], "y": p[:, 1], "z": p[:, 2]}
@@ -443,5 +455,9 @@ def _attach(path: Path, frame: Frame, found: dict, topics: Topics) -> None:
             frame.mesh = m.decode_mesh(found["mesh"])
         if "mesh_gt" in found:
             frame.mesh_gt = m.decode_mesh(found["mesh_gt"])
+        if "mask_gt" in found:
+            frame.mask_gt = m.decode_mask(found["mask_gt"])
+        if "uv_gt" in found:
+            frame.uv_gt = m.decode_float_image(found["uv_gt"], channels=2)
     except (ValueError, KeyError) as exc:
         raise RecordingError(f"{path}: frame {frame.index}: bad annotation ({exc})") from None

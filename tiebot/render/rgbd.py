@@ -19,6 +19,7 @@ import pybullet as pb
 
 from tiebot.config import RenderConfig
 from tiebot.render.camera import PinholeCamera
+from tiebot.render.ground_truth import uv_image
 from tiebot.render.textures import cloth_texture
 
 _GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -52,12 +53,15 @@ class RGBD:
         depth: (H, W) float32 metres along the optical axis; NaN where nothing was hit.
         cloth_mask: (H, W) bool, visible cloth pixels (occluders excluded).
         occluder_mask: (H, W) bool, visible hand/gripper pixels.
+        uv: (H, W, 2) float32 material coordinate of each cloth pixel (NaN elsewhere), when
+            asked for (see :mod:`tiebot.render.ground_truth`).
     """
 
     color: np.ndarray
     depth: np.ndarray
     cloth_mask: np.ndarray
     occluder_mask: np.ndarray
+    uv: np.ndarray | None = None
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -202,8 +206,13 @@ class Renderer:
 
     # --- rendering --------------------------------------------------------------------------
 
-    def render(self, cam: PinholeCamera, cloths: list[ClothMesh], occluders: list[Occluder] = ()) -> RGBD:
-        """Render colour, depth and masks of ``cloths`` (and ``occluders``) from ``cam``."""
+    def render(
+        self, cam: PinholeCamera, cloths: list[ClothMesh], occluders: list[Occluder] = (), uv: bool = False
+    ) -> RGBD:
+        """Render colour, depth and masks of ``cloths`` (and ``occluders``) from ``cam``.
+
+        With ``uv``, also the ground-truth material coordinate of every visible cloth pixel.
+        """
         self._clear()
         cloth_ids, occ_ids = [], []
         for cl in cloths:
@@ -230,9 +239,21 @@ class Renderer:
         n, f = cam.near, cam.far
         depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
         depth[zbuf >= 1.0 - 1e-7] = np.nan
+        cloth_mask = np.isin(seg, cloth_ids)
+        uv_img = None
+        if uv and cloths:
+            offsets = np.cumsum([0] + [len(c.vertices) for c in cloths])
+            uv_img = uv_image(
+                cam,
+                np.concatenate([c.vertices for c in cloths]),
+                np.concatenate([c.faces + o for c, o in zip(cloths, offsets)]),
+                np.concatenate([c.uv for c in cloths]),
+                cloth_mask,
+            )
         return RGBD(
             color=np.ascontiguousarray(rgba[..., :3]),
             depth=depth,
-            cloth_mask=np.isin(seg, cloth_ids),
+            cloth_mask=cloth_mask,
             occluder_mask=np.isin(seg, occ_ids),
+            uv=uv_img,
         )

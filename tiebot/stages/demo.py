@@ -4,7 +4,7 @@ For each case of ``cfg.demo.cases`` (see :mod:`tiebot.demo.cases`) the cloth is 
 (in parallel processes), checked for self-intersections every ``check_interval`` steps, and
 rendered every ``frame_interval`` seconds with the demonstrator's hands drawn at the grasps.
 Writes ``<out>/<case>.mcap`` (the recording contract: colour, depth, camera pose,
-ground-truth mesh per frame; phase starts and hand positions as metadata), contact sheets
+ground-truth mesh, visible-cloth mask and per-pixel material UV per frame; phase starts and hand positions as metadata), contact sheets
 ``<reports>/demo/<case>.png`` and ``<reports>/metrics/demo.json``.
 """
 
@@ -99,7 +99,7 @@ def _record(result: dict, tpl: ClothTemplate, cfg: Config, renderer: Renderer, o
         for k in tqdm(range(n), desc=f"render {result['name']}", leave=False):
             verts = positions[k]
             occ = [Occluder(tuple(h), "hand") for h in result["hands"][k]]
-            view = renderer.render(cam, [ClothMesh(verts, tpl.faces, tpl.uv, aspect)], occ)
+            view = renderer.render(cam, [ClothMesh(verts, tpl.faces, tpl.uv, aspect)], occ, uv=True)
             rec.write(
                 Frame(
                     index=k,
@@ -108,6 +108,8 @@ def _record(result: dict, tpl: ClothTemplate, cfg: Config, renderer: Renderer, o
                     depth=view.depth,
                     camera_pose=cam.pose,
                     mesh_gt=(verts, tpl.faces),
+                    mask_gt=view.cloth_mask,
+                    uv_gt=view.uv,
                 )
             )
             frame_counts.append(count_self_intersections(verts, tpl.faces))

@@ -1,0 +1,1 @@
+"""Neural networks: layers, heads, training, and loading local weights."""
