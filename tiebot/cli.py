@@ -42,7 +42,7 @@ def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cases", nargs="*", help="only these cases (default: demo.cases in params)")
 
 
-def _cases(cfg, args):
+def _cases(args: argparse.Namespace) -> tuple[str, ...] | None:
     return tuple(args.cases) if args.cases else None
 
 
@@ -50,7 +50,7 @@ def _segment(args: argparse.Namespace) -> dict:
     from tiebot.stages import segment
 
     cfg = load(args.params)
-    return segment.run(cfg, in_dir=args.input, out_dir=args.out, report_dir=args.reports, cases=_cases(cfg, args))
+    return segment.run(cfg, in_dir=args.input, out_dir=args.out, report_dir=args.reports, cases=_cases(args))
 
 
 def _add_segment(p: argparse.ArgumentParser) -> None:
@@ -65,7 +65,7 @@ def _match(args: argparse.Namespace) -> dict:
 
     cfg = load(args.params)
     return match.run(
-        cfg, in_dir=args.input, demo_dir=args.truth, out_dir=args.out, report_dir=args.reports, cases=_cases(cfg, args)
+        cfg, in_dir=args.input, demo_dir=args.truth, out_dir=args.out, report_dir=args.reports, cases=_cases(args)
     )
 
 

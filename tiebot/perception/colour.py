@@ -1,8 +1,8 @@
 """Colour models: Gaussian mixtures in CIE Lab.
 
 OpenCV 5 dropped its ``ml`` module (EM) and scikit-learn is not a dependency, so the mixture
-is fitted in the classic way: k-means++ clusters (SciPy), one Gaussian per cluster with the
-cluster's share as its weight.
+is fitted in the classic way: k-means++ clusters (SciPy), one Gaussian per cluster. Only the
+distance to the nearest cluster, in its sigmas, is used.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ class ColourModel:
         self.seed = seed
         self.means: np.ndarray | None = None
         self._inv: np.ndarray | None = None
-        self._log_norm: np.ndarray | None = None
 
     def fit(self, lab: np.ndarray, max_samples: int = 20000) -> ColourModel:
         """Fit to (N, 3) Lab samples (a seeded subsample of at most ``max_samples``)."""
@@ -53,8 +52,6 @@ class ColourModel:
         # A floor on the covariance: a flat rendered colour must not give a singular Gaussian.
         covs = np.stack([np.cov(x[label == k].T) for k in used]) + np.eye(3) * 1.0
         self._inv = np.linalg.inv(covs)
-        w = np.array([(label == k).mean() for k in used])
-        self._log_norm = np.log(w) - 0.5 * np.linalg.slogdet(covs)[1] - 1.5 * np.log(2 * np.pi)
         return self
 
     def mahalanobis(self, lab: np.ndarray) -> np.ndarray:
@@ -63,12 +60,3 @@ class ColourModel:
         d = x[:, None, :] - self.means[None]
         m2 = np.einsum("nki,kij,nkj->nk", d, self._inv, d)
         return np.sqrt(m2.min(axis=1))
-
-    def log_likelihood(self, lab: np.ndarray) -> np.ndarray:
-        """Log density (N,) of each colour under the mixture."""
-        x = np.asarray(lab, np.float64).reshape(-1, 3)
-        d = x[:, None, :] - self.means[None]
-        m2 = np.einsum("nki,kij,nkj->nk", d, self._inv, d)
-        a = self._log_norm[None] - 0.5 * m2
-        top = a.max(axis=1)
-        return top + np.log(np.exp(a - top[:, None]).sum(axis=1))

@@ -113,12 +113,12 @@ def _components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
 def _grow_back(mask: np.ndarray, cand: np.ndarray, depth: np.ndarray, jump: float) -> np.ndarray:
     """Add candidate pixels 4-adjacent to ``mask`` whose depth continues a masked neighbour's."""
     add = np.zeros_like(mask)
-    d = np.where(np.isfinite(depth), depth, np.nan)
-    for dy, dx in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-        m_n = np.roll(mask, (dy, dx), axis=(0, 1))
-        d_n = np.roll(d, (dy, dx), axis=(0, 1))
-        with np.errstate(invalid="ignore"):
-            add |= m_n & (np.abs(d - d_n) <= jump)
+    with np.errstate(invalid="ignore"):
+        # Pairs of vertical, then horizontal neighbours (no wrap-around at the image border).
+        for a, b in (((slice(1, None),), (slice(None, -1),)), ((slice(None), slice(1, None)), (slice(None), slice(None, -1)))):
+            near = np.abs(depth[a] - depth[b]) <= jump
+            add[a] |= mask[b] & near
+            add[b] |= mask[a] & near
     return mask | (add & cand)
 
 
