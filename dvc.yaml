@@ -29,7 +29,9 @@ stages:
     deps:
       - tiebot/cli.py
       - tiebot/config.py
-      - tiebot/cloth
+      - tiebot/cloth/sim.py
+      - tiebot/cloth/template.py
+      - tiebot/cloth/topology.py
       - tiebot/demo
       - tiebot/io
       - tiebot/render
@@ -102,4 +104,77 @@ stages:
           cache: false
     metrics:
       - reports/metrics/match.json:
+          cache: false
+  keypoints:
+    cmd: tiebot keypoints --params params.yaml --templates data/templates --input data/segment --truth data/demo --models models/keypoints --out data/keypoints --reports reports
+    deps:
+      - data/templates/tie.ply
+      - data/demo
+      - data/segment
+      - tiebot/cli.py
+      - tiebot/config.py
+      - tiebot/cloth
+      - tiebot/io
+      - tiebot/nets
+      - tiebot/perception/keypoints.py
+      - tiebot/perception/segment.py
+      - tiebot/real2sim/keypoint_data.py
+      - tiebot/real2sim/keypoint_retrain.py
+      - tiebot/render
+      - tiebot/eval/keypoints.py
+      - tiebot/stages/keypoints.py
+    params:
+      - profile
+      - profiles
+      - seed
+      - sim
+      - tie_material
+      - demo.cases
+      - demo.tie
+      - render
+      - keypoints
+    outs:
+      - models/keypoints/initial.pt
+      - data/keypoints
+      - reports/keypoints:
+          cache: false
+    metrics:
+      - reports/metrics/keypoints.json:
+          cache: false
+  keypoint_table:
+    cmd: tiebot keypoint_table --params params.yaml --templates data/templates --input data/segment --truth data/demo --models models/keypoints --reports reports
+    deps:
+      - data/templates/tie.ply
+      - data/demo
+      - data/segment
+      - models/keypoints/initial.pt
+      - tiebot/cli.py
+      - tiebot/config.py
+      - tiebot/cloth
+      - tiebot/io
+      - tiebot/nets
+      - tiebot/perception/keypoints.py
+      - tiebot/perception/segment.py
+      - tiebot/real2sim/keypoint_data.py
+      - tiebot/real2sim/keypoint_retrain.py
+      - tiebot/render
+      - tiebot/eval
+      - tiebot/stages/keypoints.py
+      - tiebot/stages/keypoint_table.py
+    params:
+      - profile
+      - profiles
+      - seed
+      - sim
+      - tie_material
+      - template.tie.keypoint_fractions
+      - demo.tie
+      - camera
+      - render
+      - keypoints
+    outs:
+      - reports/table3:
+          cache: false
+    metrics:
+      - reports/metrics/keypoint_table.json:
           cache: false

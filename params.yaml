@@ -122,6 +122,55 @@ match:                  # stage match (tiebot/perception/match.py)
   motion_tolerance: 0.004
   max_matches: 2000
 
+keypoints:              # stages keypoints, keypoint_table (oriented keypoints; docs/keypoints.md)
+  device: cpu           # training device: cpu | cuda | auto
+  net:                  # PointNet++ (tiebot/nets/pointnet2.py); radii in m
+    points: 1024
+    colour: true        # RGB input: a tie's two sides differ in colour, not in shape
+    sa: [[256, 0.05, 16, [32, 32, 64]], [64, 0.15, 16, [64, 64, 128]], [16, 0.4, 16, [128, 128, 256]], [0, 0.0, 0, [256, 256]]]
+    fp: [[256, 256], [256, 128], [128, 128], [128, 64]]
+    head: 64
+  data:                 # shapes simulated near a mesh (tiebot/real2sim/keypoint_data.py)
+    shapes: 16
+    views: 3
+    controls: 2
+    move: 0.06          # m: about the motion of a grasped point between frames, and more
+    lift: 0.05
+    turn: 0.4
+    grasp_radius: 0.015
+    hold_steps: 90
+    release_share: 0.5
+    release_steps: 90
+    rs_shapes: 32
+    rs_rounds: 2
+    rs_scale: 2.0       # RS moves are 2x larger: random shapes of the initial tie, not near one
+    sigma: 0.037        # m: the paper's 0.15 units x 0.2469 m/unit (its tie1 data)
+    camera_shift: 0.05
+    camera_tilt: 0.08
+    depth_noise: 0.001
+    occlude_share: 0.5
+    occlude_radius: 0.045
+    workers: 2
+  train:
+    lr: 0.003           # the paper's 1e-4 needs its 80 epochs (paper profile); 400 CPU steps need more
+    batch: 24
+    steps: 600
+    retrain_steps: 150
+    warmup: 0.05
+    direction_weight: 0.1
+    noise: 0.002
+    scale: [0.9, 1.1]
+    rotate: 0.3         # rad about the vertical: shapes near the estimate keep its pose
+    tilt: 0.05
+    colour_jitter: 0.2
+  decode:
+    top_share: 0.05
+    axis_radius: 0.03
+  eval:
+    case: knot
+    frames: 4
+    real: ../shared/data/tiebot-web/tie1
+
 profiles:
   paper:                # deep-merged over the values above when profile: paper
     device: auto
@@ -138,3 +187,9 @@ profiles:
         cols: 27
     render:
       texture_size: 2048
+    keypoints:          # the paper's appendix: 500 shapes, 80 epochs, Adam 1e-4, batch 24
+      device: auto
+      net: {points: 2048}
+      data: {shapes: 500, views: 1, rs_shapes: 500}
+      train: {lr: 0.0001, steps: 1700, retrain_steps: 400}
+      eval: {frames: 8}

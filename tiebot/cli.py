@@ -77,12 +77,42 @@ def _add_match(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cases", nargs="*", help="only these recordings (default: demo.cases in params)")
 
 
+def _keypoints(args: argparse.Namespace) -> dict:
+    from tiebot.stages import keypoints
+
+    return keypoints.run(load(args.params), template_dir=args.templates, demo_dir=args.truth, segment_dir=args.input,
+                         model_dir=args.models, out_dir=args.out, report_dir=args.reports, cases=_cases(args))
+
+
+def _add_keypoint_inputs(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--templates", type=Path, default=Path("data/templates"), help="folder with tie.ply")
+    p.add_argument("--input", type=Path, default=Path("data/segment"), help="folder of segmented <case>.mcap")
+    p.add_argument("--truth", type=Path, default=Path("data/demo"), help="folder of demo recordings (first shape, truth)")
+    p.add_argument("--models", type=Path, default=Path("models/keypoints"), help="folder of detector checkpoints")
+    p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for CSVs, figures and metrics")
+
+
+def _add_keypoints(p: argparse.ArgumentParser) -> None:
+    _add_keypoint_inputs(p)
+    p.add_argument("--out", type=Path, default=Path("data/keypoints"), help="folder for <case>.mcap with keypoints")
+    p.add_argument("--cases", nargs="*", help="only these tie recordings (default: the tie cases of demo.cases)")
+
+
+def _keypoint_table(args: argparse.Namespace) -> dict:
+    from tiebot.stages import keypoint_table
+
+    return keypoint_table.run(load(args.params), template_dir=args.templates, demo_dir=args.truth, segment_dir=args.input,
+                              model_dir=args.models, report_dir=args.reports)
+
+
 # name -> (help, argument adder, runner)
 STAGES: dict[str, tuple[str, Callable, Callable]] = {
     "template": ("tie and towel template meshes (PLY with UV) and their rendered RGB-D views", _add_template, _template),
     "demo": ("synthetic demonstrations (knot, HFM test cases, towel) with ground truth", _add_demo, _demo),
     "segment": ("tie masks and segmented point clouds in every frame of a recording", _add_segment, _segment),
     "match": ("frame-to-frame 2-D matches on the tie, lifted to 3-D point pairs", _add_match, _match),
+    "keypoints": ("train the initial oriented-keypoint detector; keypoints in every frame", _add_keypoints, _keypoints),
+    "keypoint_table": ("Table 3: iterative vs random-sample keypoint training; real tie1", _add_keypoint_inputs, _keypoint_table),
 }
 
 

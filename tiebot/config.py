@@ -214,6 +214,96 @@ class MatchConfig(_Strict):
     max_matches: int = Field(2000, ge=1, description="keep at most this many (evenly subsampled)")
 
 
+class KeypointNetParams(_Strict):
+    """PointNet++ size (tiebot/nets/pointnet2.py). Radii in m; clouds keep metric scale."""
+
+    points: int = Field(1024, ge=64, description="points per cloud fed to the network")
+    colour: bool = Field(True, description="RGB as input features: the two sides differ in colour, not shape")
+    sa: tuple[tuple[int, float, int, tuple[int, ...]], ...] = Field(
+        ((256, 0.05, 16, (32, 32, 64)), (64, 0.15, 16, (64, 64, 128)), (16, 0.4, 16, (128, 128, 256)), (0, 0.0, 0, (256, 256))),
+        description="set abstractions: (centres, radius m, neighbours, MLP widths), fine to coarse; 0 centres = global",
+    )
+    fp: tuple[tuple[int, ...], ...] = Field(
+        ((256, 256), (256, 128), (128, 128), (128, 64)), description="feature propagation MLPs, coarse to fine"
+    )
+    head: int = Field(64, ge=8)
+
+    @model_validator(mode="after")
+    def _check(self) -> KeypointNetParams:
+        if len(self.fp) != len(self.sa):
+            raise ValueError(f"fp needs one entry per sa level ({len(self.sa)}), got {len(self.fp)}")
+        if self.sa and self.sa[0][0] > self.points:
+            raise ValueError(f"sa[0] samples {self.sa[0][0]} centres from clouds of {self.points} points")
+        return self
+
+
+class KeypointDataParams(_Strict):
+    """Training shapes made in the simulator near a mesh (tiebot/real2sim/keypoint_data.py)."""
+
+    shapes: int = Field(16, ge=1, description="simulated shapes per (re)training")
+    views: int = Field(3, ge=1, description="rendered clouds per shape (jittered camera)")
+    controls: int = Field(2, ge=1, le=5, description="at most this many keypoints moved together")
+    move: float = Field(0.06, ge=0, description="largest horizontal move of a control keypoint, m")
+    lift: float = Field(0.05, ge=0, description="largest lift of a control keypoint, m")
+    turn: float = Field(0.4, ge=0, description="largest turn of a grasped region about the vertical, rad")
+    grasp_radius: float = Field(0.015, gt=0, description="grasped patch around a control keypoint, m")
+    hold_steps: int = Field(90, ge=1, description="settling steps while still held")
+    release_share: float = Field(0.5, ge=0, le=1, description="share of shapes released and settled again")
+    release_steps: int = Field(90, ge=1)
+    rs_shapes: int = Field(32, ge=1, description="random-sample baseline: shapes around the initial tie")
+    rs_rounds: int = Field(2, ge=1, description="random-sample baseline: successive random moves per shape")
+    rs_scale: float = Field(2.0, gt=0, description="random-sample baseline: moves, lifts and turns this many times larger")
+    sigma: float = Field(0.037, gt=0, description="keypoint label width σ, m (the paper's 0.15 units x 0.2469 m/unit)")
+    camera_shift: float = Field(0.05, ge=0, description="camera position jitter, m")
+    camera_tilt: float = Field(0.08, ge=0, description="camera direction jitter, rad")
+    depth_noise: float = Field(0.001, ge=0, description="Gaussian depth noise, m")
+    occlude_share: float = Field(0.5, ge=0, le=1, description="share of clouds with a hand-sized hole at a control")
+    occlude_radius: float = Field(0.045, ge=0, description="radius of that hole, m")
+    workers: int = Field(2, ge=1, description="simulation processes")
+
+
+class KeypointTrainParams(_Strict):
+    """Training (paper appendix table): L2 on probabilities, L1 on directions, Adam, cosine schedule."""
+
+    lr: float = Field(3e-3, gt=0)
+    batch: int = Field(24, ge=1)
+    steps: int = Field(600, ge=1, description="optimiser steps of the initial training")
+    retrain_steps: int = Field(150, ge=1, description="optimiser steps of a warm-started retrain")
+    warmup: float = Field(0.05, ge=0, lt=1, description="share of steps with a linear warm-up")
+    direction_weight: float = Field(0.1, ge=0, description="weight of each L1 direction loss")
+    noise: float = Field(0.002, ge=0, description="augmentation: Gaussian point noise, m")
+    scale: tuple[float, float] = Field((0.9, 1.1), description="augmentation: uniform random scale")
+    rotate: float = Field(0.3, ge=0, description="augmentation: largest turn about the vertical, rad")
+    tilt: float = Field(0.05, ge=0, description="augmentation: largest tilt, rad")
+    colour_jitter: float = Field(0.2, ge=0, description="augmentation: brightness change, share")
+
+
+class KeypointDecodeParams(_Strict):
+    """Inference decoding (paper appendix): top share per keypoint, weighted mean, neighbour axes."""
+
+    top_share: float = Field(0.05, gt=0, le=1)
+    axis_radius: float = Field(0.03, gt=0, description="axes average the predictions within this distance, m")
+
+
+class KeypointEvalParams(_Strict):
+    """Table 3: held-out true shapes along a demonstration."""
+
+    case: Literal["knot", "flip", "ring_lift", "fold"] = "knot"
+    frames: int = Field(4, ge=1, description="test frames, evenly spaced after frame 0")
+    real: str | None = Field("../shared/data/tiebot-web/tie1", description="the paper's real tie1 data (null: skip)")
+
+
+class KeypointsConfig(_Strict):
+    """Stages ``keypoints`` and ``keypoint_table`` (oriented keypoints, paper Sec. 3.1)."""
+
+    device: Literal["cpu", "cuda", "auto"] = Field("cpu", description="training device")
+    net: KeypointNetParams = KeypointNetParams()
+    data: KeypointDataParams = KeypointDataParams()
+    train: KeypointTrainParams = KeypointTrainParams()
+    decode: KeypointDecodeParams = KeypointDecodeParams()
+    eval: KeypointEvalParams = KeypointEvalParams()
+
+
 class Config(_Strict):
     """The whole params.yaml, after the selected profile was merged in."""
 
@@ -229,6 +319,7 @@ class Config(_Strict):
     render: RenderConfig = RenderConfig()
     segment: SegmentConfig = SegmentConfig()
     match: MatchConfig = MatchConfig()
+    keypoints: KeypointsConfig = KeypointsConfig()
     profiles: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
 

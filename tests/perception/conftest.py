@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from tiebot.cloth.template import make_tie

@@ -45,3 +45,25 @@ class MaterialLocator:
         tri = self.faces[face[ok]]
         out[ok] = np.einsum("nk,nkc->nc", bary[ok], np.asarray(positions, np.float64)[tri])
         return out
+
+
+def transfer(src_uv: np.ndarray, src_faces: np.ndarray, src_positions: np.ndarray, dst_uv: np.ndarray) -> np.ndarray:
+    """Positions (N, 3) of the material points ``dst_uv`` (N, 2) on a cloth whose vertices (UV
+    ``src_uv``) are at ``src_positions``: a shape carried over to another mesh of the same cloth.
+
+    UVs on the border of the layout may miss its triangles by rounding; those are pulled
+    towards the layout's centre by up to 1e-4 until they hit.
+    """
+    loc = MaterialLocator(src_uv, src_faces)
+    q = np.asarray(dst_uv, np.float64).copy()
+    out = loc.points(src_positions, q)
+    mid = loc.uv.mean(axis=0)
+    for eps in (1e-6, 1e-5, 1e-4):
+        miss = ~np.isfinite(out).all(axis=1)
+        if not miss.any():
+            break
+        q[miss] += eps * np.sign(mid - q[miss])
+        out[miss] = loc.points(src_positions, q[miss])
+    if not np.isfinite(out).all():
+        raise ValueError(f"{int((~np.isfinite(out).all(axis=1)).sum())} material points lie outside the source cloth's UV layout")
+    return out

@@ -101,17 +101,24 @@ def splat_view(
     return Frame(index=0, t_ns=0, color=color, depth=depth.astype(np.float32), camera_pose=cam.pose), mask
 
 
-def real_views(cfg: Config, folder: Path, frames=FRAMES):
-    """Yield (frame number, Frame, true mask, calibration) for the tie1 clouds in our camera."""
-    cam = PinholeCamera.from_config(cfg.camera)
-    calib = Calibration(K=cam.K, width=cam.width, height=cam.height)
+def data_to_world(folder: Path):
+    """The map (N, 3) → (N, 3) from the data's frame and units to our world in metres, fixed by
+    frame 185: scale from the tie's length, table levelled, the laid-out tie centred at the origin."""
     scale, plane = metres_per_unit(folder), table_plane(folder)
     ref, _ = load_cloud(folder, FRAMES[0])
     centre = 0.5 * (ref[:, [0, 2]].min(axis=0) + ref[:, [0, 2]].max(axis=0))
     height = ref[:, 1] - (plane[0] * ref[:, 0] + plane[1] * ref[:, 2] + plane[2])
     plane = plane + [0.0, 0.0, np.percentile(height, 5)]
+    return lambda points: to_world(points, scale, plane, centre)
+
+
+def real_views(cfg: Config, folder: Path, frames=FRAMES):
+    """Yield (frame number, Frame, true mask, calibration) for the tie1 clouds in our camera."""
+    cam = PinholeCamera.from_config(cfg.camera)
+    calib = Calibration(K=cam.K, width=cam.width, height=cam.height)
+    world = data_to_world(folder)
     with Renderer(cfg.render, seed=cfg.seed) as renderer:
         for n in frames:
             pts, col = load_cloud(folder, n)
-            frame, truth = splat_view(renderer, cam, to_world(pts, scale, plane, centre), col)
+            frame, truth = splat_view(renderer, cam, world(pts), col)
             yield n, frame, truth, calib

@@ -1,0 +1,44 @@
+"""Decoding keypoints from a synthetic per-point probability field with known answers."""
+
+import numpy as np
+import pytest
+
+from tiebot.config import KeypointDecodeParams
+from tiebot.perception.keypoints import decode
+
+
+def _strip():
+    """A 1.4 m x 6 cm strip of points on a 5 mm grid, symmetric about y = 0."""
+    x, y = np.meshgrid(np.arange(0, 1.4001, 0.005), np.linspace(-0.03, 0.03, 13), indexing="ij")
+    return np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+
+
+def test_decode_finds_peaks_and_axes_of_a_known_field():
+    pts = _strip()
+    centres = np.array([[0.05, 0, 0], [0.35, 0, 0], [0.7, 0, 0], [1.05, 0, 0], [1.35, 0, 0]])
+    d = np.linalg.norm(pts[:, None, :] - centres[None], axis=2)
+    prob = np.exp(-(d**2) / (2 * 0.037**2))
+    normal = np.tile([0.0, 0.0, -1.0], (len(pts), 1))
+    direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    kp = decode(pts, prob, normal, direction, KeypointDecodeParams())
+    assert np.abs(kp.poses[:, :3, 3] - centres).max() < 0.004
+    np.testing.assert_allclose(kp.poses[:, :3, 2], np.tile([0, 0, -1.0], (5, 1)), atol=1e-9)
+    np.testing.assert_allclose(kp.poses[:, :3, 0], np.tile([1.0, 0, 0], (5, 1)), atol=1e-9)
+    np.testing.assert_allclose(kp.poses[:, :3, 1], np.tile([0, -1.0, 0], (5, 1)), atol=1e-9)  # y = z × x
+    assert (kp.scores > 0.6).all()
+
+
+def test_decode_uses_only_the_top_share_and_averages_axes_of_neighbours():
+    pts = _strip()
+    prob = np.zeros((len(pts), 5))
+    target = np.array([0.7, 0.0, 0.0])
+    near = np.linalg.norm(pts - target, axis=1) < 0.025
+    prob[near, :] = 1.0
+    prob[~near, :] = 0.2  # outside the top 1.5 %: must not pull the mean
+    # Axes tilted about x by ±20° left and right of the peak average to the untilted ones.
+    t = np.radians(20) * np.sign(pts[:, 1])
+    normal = np.c_[np.zeros(len(pts)), np.sin(t), -np.cos(t)]
+    direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    kp = decode(pts, prob, normal, direction, KeypointDecodeParams(top_share=0.015, axis_radius=0.03))
+    assert np.linalg.norm(kp.poses[0, :3, 3] - target) < 0.01
+    assert np.degrees(np.arccos(-kp.poses[0, 2, 2])) == pytest.approx(0.0, abs=4.0)

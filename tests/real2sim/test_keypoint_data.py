@@ -1,0 +1,50 @@
+"""Training shapes near a mesh: simulated, intersection-free, seeded; rendered and labelled."""
+
+import numpy as np
+import pytest
+
+from tiebot.cloth.template import make_tie
+from tiebot.cloth.topology import count_self_intersections
+from tiebot.config import Config, KeypointDataParams
+from tiebot.real2sim.keypoint_data import ShapeMaker, render_clouds
+from tiebot.render.camera import PinholeCamera
+
+PARAMS = KeypointDataParams(shapes=2, views=2, hold_steps=20, release_steps=20, release_share=0.5, workers=1, move=0.08, lift=0.06)
+
+
+@pytest.fixture(scope="module")
+def made():
+    cfg = Config()
+    tpl = make_tie(cfg.template.tie)
+    start = tpl.vertices + [0.0, 0.0, cfg.sim.particle_radius]
+    with ShapeMaker(tpl, cfg.tie_material, cfg.sim, PARAMS) as maker:
+        a = maker.make(start, 2, seed=3)
+        b = maker.make(start, 2, seed=3)
+        c = maker.make(start, 2, seed=4)
+    return cfg, tpl, start, a, b, c
+
+
+def test_shapes_move_stay_intersection_free_and_follow_the_seed(made):
+    _, tpl, start, a, b, c = made
+    assert a.positions.shape == (2, tpl.num_vertices, 3)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    assert not np.array_equal(a.positions, c.positions)
+    for shape in a.positions:
+        assert np.linalg.norm(shape - start, axis=1).max() > 0.02  # a control keypoint moved
+        assert count_self_intersections(shape.astype(np.float64), tpl.faces) == 0
+        assert shape[:, 2].min() > -0.003  # on the table, not through it
+        # Inextensible enough: the midline keeps its length within 3 %.
+        assert tpl.midline_arclength(shape.astype(np.float64))[-1] == pytest.approx(tpl.midline_arclength()[-1], rel=0.03)
+
+
+def test_clouds_are_labelled(made):
+    cfg, tpl, _, a, _, _ = made
+    cam = PinholeCamera.from_config(cfg.camera)
+    clouds = render_clouds(tpl, a, cam, PARAMS, 256, cfg.render, seed=0)
+    assert len(clouds) == 4 and clouds.points.shape == (4, 256, 3) and clouds.poses.shape == (4, 5, 4, 4)
+    assert clouds.prob.min() >= 0 and clouds.prob.max() <= 1 and clouds.prob.max() > 0.5
+    np.testing.assert_allclose(np.linalg.norm(clouds.z, axis=-1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(clouds.x, axis=-1), 1.0, atol=1e-5)
+    assert (clouds.colours >= 0).all() and (clouds.colours <= 1).all()
+    # Points lie on the tie: within a few mm of its vertices' hull in height.
+    assert clouds.points[..., 2].max() < a.positions[..., 2].max() + 0.01

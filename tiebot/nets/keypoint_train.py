@@ -1,0 +1,146 @@
+"""Training the keypoint detector: losses, augmentation, schedule, checkpoints.
+
+As in TieBot's appendix table: L2 on the keypoint probabilities, L1 on the normal and midline
+directions, Adam, a cosine learning-rate schedule after a linear warm-up, augmentation with
+Gaussian point noise, random scale and rotation. Clouds are centred on their horizontal
+centroid (heights above the table are kept) and keep metric scale.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from tiebot.config import KeypointNetParams, KeypointTrainParams
+from tiebot.io.atomic import atomic_path
+from tiebot.nets.pointnet2 import KeypointNet, NetConfig, SALayer
+
+
+def net_config(params: KeypointNetParams) -> NetConfig:
+    return NetConfig(
+        in_features=3 if params.colour else 0,
+        sa=tuple(SALayer(n, r, k, tuple(m)) for n, r, k, m in params.sa),
+        fp=tuple(tuple(m) for m in params.fp),
+        head=params.head,
+    )
+
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("keypoints.device is 'cuda' but torch sees no CUDA device (use cpu or auto)")
+    return torch.device(device)
+
+
+def centre(points: np.ndarray) -> np.ndarray:
+    """(…, 3) offset that centres clouds (…, N, 3) horizontally; heights are kept."""
+    c = points.mean(axis=-2)
+    c[..., 2] = 0.0
+    return c
+
+
+def _rotations(rng: np.random.Generator, n: int, rotate: float, tilt: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    yaw = rng.uniform(-rotate, rotate, n)
+    tilt_axis = rng.uniform(0, 2 * np.pi, n)
+    tilt_angle = rng.uniform(0, tilt, n)
+    r_tilt = Rotation.from_rotvec(np.c_[np.cos(tilt_axis), np.sin(tilt_axis), np.zeros(n)] * tilt_angle[:, None])
+    return (r_tilt * Rotation.from_rotvec(np.c_[np.zeros((n, 2)), yaw])).as_matrix()
+
+
+@dataclass
+class Batch:
+    xyz: torch.Tensor
+    feats: torch.Tensor | None
+    prob: torch.Tensor
+    z: torch.Tensor
+    x: torch.Tensor
+
+
+def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng: np.random.Generator,
+               colour: bool, device: torch.device) -> Batch:
+    """A batch of clouds ``idx`` of a :class:`~tiebot.real2sim.keypoint_data.CloudSet`, augmented when ``params``."""
+    pts = clouds.points[idx].astype(np.float64)
+    pts = pts - centre(pts)[:, None, :]
+    z, x, col = clouds.z[idx].astype(np.float64), clouds.x[idx].astype(np.float64), clouds.colours[idx]
+    if params is not None:
+        R = _rotations(rng, len(idx), params.rotate, params.tilt)
+        pts = np.einsum("bij,bnj->bni", R, pts) * rng.uniform(*params.scale, (len(idx), 1, 1))
+        pts += rng.normal(0.0, params.noise, pts.shape)
+        z, x = np.einsum("bij,bnj->bni", R, z), np.einsum("bij,bnj->bni", R, x)
+        col = np.clip(col * rng.uniform(1 - params.colour_jitter, 1 + params.colour_jitter, (len(idx), 1, 1)), 0, 1)
+    t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
+    return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x))
+
+
+def losses(net: KeypointNet, b: Batch, direction_weight: float) -> dict[str, torch.Tensor]:
+    """L2 (summed over the 5 channels, mean over points) and the two L1 direction losses."""
+    out = net(b.xyz, b.feats)
+    prob = ((out.prob - b.prob) ** 2).sum(-1).mean()
+    z = (out.normal - b.z).abs().sum(-1).mean()
+    x = (out.direction - b.x).abs().sum(-1).mean()
+    return {"total": prob + direction_weight * (z + x), "prob": prob, "z": z, "x": x}
+
+
+def train(net: KeypointNet, clouds, params: KeypointTrainParams, steps: int, seed: int, device: torch.device,
+          desc: str = "train keypoints") -> list[dict[str, float]]:
+    """Train ``net`` in place for ``steps`` Adam steps on ``clouds``; returns the loss history.
+
+    The schedule starts afresh (warm-up, then cosine to 0) on every call, so a warm-started
+    retrain is a short run of its own.
+    """
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    net.to(device).train()
+    opt = torch.optim.Adam(net.parameters(), lr=params.lr)
+    warm = max(1, int(round(params.warmup * steps)))
+
+    def factor(k: int) -> float:
+        if k < warm:
+            return (k + 1) / warm
+        return 0.5 * (1 + math.cos(math.pi * (k - warm) / max(1, steps - warm)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+    history = []
+    colour = net.cfg.in_features > 0
+    bar = tqdm(range(steps), desc=desc, leave=False)
+    for k in bar:
+        idx = rng.choice(len(clouds), min(params.batch, len(clouds)), replace=len(clouds) < params.batch)
+        loss = losses(net, make_batch(clouds, idx, params, rng, colour, device), params.direction_weight)
+        opt.zero_grad()
+        loss["total"].backward()
+        opt.step()
+        sched.step()
+        history.append({k2: v.item() for k2, v in loss.items()})
+        if k % 10 == 0:
+            bar.set_postfix(loss=f"{history[-1]['total']:.4f}")
+    net.eval()
+    return history
+
+
+def save_checkpoint(path: str | Path, net: KeypointNet, params: KeypointNetParams, meta: dict) -> None:
+    """Weights, the architecture's params and ``meta`` in one file, written atomically."""
+    with atomic_path(path) as tmp:
+        torch.save({"state_dict": net.state_dict(), "net": params.model_dump(mode="json"), "meta": meta}, tmp)
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tuple[KeypointNet, KeypointNetParams, dict]:
+    """The network (eval mode), its params and metadata saved by :func:`save_checkpoint`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"keypoint checkpoint {path} not found (run `dvc repro keypoints`)")
+    blob = torch.load(path, map_location=device, weights_only=True)
+    try:
+        params = KeypointNetParams(**blob["net"])
+        net = KeypointNet(net_config(params))
+        net.load_state_dict(blob["state_dict"])
+    except (KeyError, RuntimeError, ValueError) as e:
+        raise ValueError(f"{path}: not a keypoint checkpoint of this version ({e})") from e
+    return net.to(device).eval(), params, blob.get("meta", {})

@@ -1,0 +1,108 @@
+"""Oriented keypoints from a point cloud: run the detector and decode its per-point output.
+
+Decoding follows TieBot's appendix: for each keypoint take the top ``top_share`` of points by
+predicted probability, renormalise their probabilities and take the weighted mean position;
+the keypoint's z axis (normal) and x axis (midline direction) average the predictions of the
+points around it, then are made orthonormal (y = z × x).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from tiebot.cloth.keypoint_frames import orthonormal_frame
+from tiebot.config import KeypointDecodeParams, KeypointNetParams
+from tiebot.nets.keypoint_train import centre
+from tiebot.nets.pointnet2 import KeypointNet
+
+
+class KeypointError(ValueError):
+    """A cloud the detector cannot work on (too few points, wrong shape)."""
+
+
+@dataclass
+class Keypoints:
+    """Decoded keypoints: ``poses`` (5, 4, 4) in the cloud's frame (columns x, y, z, position)
+    and ``scores`` (5,), the mean probability of the points each was decoded from."""
+
+    poses: np.ndarray
+    scores: np.ndarray
+
+
+def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: np.ndarray,
+           params: KeypointDecodeParams) -> Keypoints:
+    """Keypoint poses from per-point predictions.
+
+    Args:
+        points: (N, 3) positions, m.
+        prob: (N, K) keypoint probabilities.
+        normal, direction: (N, 3) predicted z and x axes.
+    """
+    n, k = prob.shape
+    top = max(1, int(round(params.top_share * n)))
+    tree = cKDTree(points)
+    poses = np.tile(np.eye(4), (k, 1, 1))
+    scores = np.zeros(k)
+    for j in range(k):
+        idx = np.argpartition(-prob[:, j], top - 1)[:top]
+        w = prob[idx, j].astype(np.float64)
+        w = w / w.sum() if w.sum() > 0 else np.full(top, 1.0 / top)
+        p = w @ points[idx]
+        near = tree.query_ball_point(p, params.axis_radius)
+        near = np.asarray(near if len(near) else idx, dtype=np.int64)
+        poses[j, :3, :3] = orthonormal_frame(normal[near].mean(0), direction[near].mean(0))
+        poses[j, :3, 3] = p
+        scores[j] = float(prob[idx, j].mean())
+    return Keypoints(poses, scores)
+
+
+class KeypointDetector:
+    """A trained :class:`KeypointNet` and its decoding, for world-frame clouds.
+
+    Args:
+        net: the network (see :func:`tiebot.nets.keypoint_train.load_checkpoint`).
+        net_params: its input size and features.
+        decode_params: decoding settings.
+        seed: seeds the subsampling of large clouds.
+    """
+
+    def __init__(self, net: KeypointNet, net_params: KeypointNetParams, decode_params: KeypointDecodeParams,
+                 device: torch.device | str = "cpu", seed: int = 0):
+        self.net, self.net_params, self.decode_params = net.eval(), net_params, decode_params
+        self.device, self.seed = torch.device(device), seed
+
+    def sample(self, points: np.ndarray) -> np.ndarray:
+        """Indices of ``net_params.points`` points: farthest-point samples (even coverage), or all
+        points repeated when the cloud is smaller."""
+        n, m = len(points), self.net_params.points
+        if n < 16:
+            raise KeypointError(f"a cloud of {n} points is too small for keypoint detection")
+        if n <= m:
+            rng = np.random.default_rng(self.seed)
+            return np.r_[np.arange(n), rng.choice(n, m - n)] if n < m else np.arange(n)
+        import fpsample
+
+        return fpsample.bucket_fps_kdline_sampling(np.asarray(points, np.float32), m, h=7, start_idx=0).astype(np.int64)
+
+    @torch.no_grad()
+    def predict(self, points: np.ndarray, colours: np.ndarray | None = None) -> tuple[Keypoints, dict[str, np.ndarray]]:
+        """Keypoints of a world cloud (N, 3) m with colours (N, 3) in [0, 1] (needed when the net
+        uses colour); also the per-point outputs on the sampled points."""
+        points = np.asarray(points, np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise KeypointError(f"points must be (N, 3), got {points.shape}")
+        if self.net_params.colour and (colours is None or len(colours) != len(points)):
+            raise KeypointError("this detector takes colours: pass (N, 3) RGB in [0, 1] with the points")
+        idx = self.sample(points)
+        pts = points[idx]
+        c = centre(pts)
+        xyz = torch.as_tensor((pts - c)[None], dtype=torch.float32, device=self.device)
+        feats = torch.as_tensor(np.asarray(colours)[idx][None], dtype=torch.float32, device=self.device) if self.net_params.colour else None
+        out = self.net(xyz, feats)
+        arr = {k: getattr(out, k)[0].cpu().numpy().astype(np.float64) for k in ("prob", "normal", "direction")}
+        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params)
+        return kp, {"points": pts, **arr}

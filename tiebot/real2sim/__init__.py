@@ -1,0 +1,1 @@
+"""Real2Sim: fitting the simulated cloth to a demonstration, and the detector data it needs."""

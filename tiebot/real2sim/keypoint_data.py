@@ -1,0 +1,214 @@
+"""Training data for the keypoint detector, made in the simulator near a given shape.
+
+TieBot (Sec. 3.1, Table 3) trains the detector on shapes *near the current estimate*: random
+shapes of the initial tie never reach knotting states. A shape is made by grasping one or
+more keypoint vertices (the control vertices), moving them by a random amount, holding and
+settling in the simulator (Newton VBD, self-contact on, so every shape is intersection-free),
+and for a share of them letting go and settling again. Each shape is rendered as a point cloud
+in PyBullet with the recording camera's intrinsics from a jittered pose, and every point is
+labelled (:func:`tiebot.cloth.keypoint_frames.point_labels`).
+
+Shapes of one call are simulated as batched worlds of one :class:`~tiebot.cloth.sim.ClothSim`
+(on the GPU in one launch; on the CPU split over ``workers`` processes, one per core).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiebot.cloth.keypoint_frames import geodesic_distances, keypoint_poses, point_labels
+from tiebot.cloth.sim import ClothSim, Pose
+from tiebot.cloth.template import ClothTemplate
+from tiebot.config import KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
+from tiebot.render.camera import PinholeCamera, look_at
+
+
+@dataclass
+class Shapes:
+    """Simulated shapes: ``positions`` (S, V, 3) m and ``controls`` (S, C, 3), the control
+    keypoints' final positions (NaN rows pad to the largest C)."""
+
+    positions: np.ndarray
+    controls: np.ndarray
+
+
+@dataclass
+class CloudSet:
+    """Labelled clouds, all of ``points`` points.
+
+    Attributes:
+        points, colours: (M, N, 3) world m; RGB in [0, 1].
+        prob: (M, N, 5) keypoint labels; ``z``, ``x``: (M, N, 3) unit axes per point.
+        poses: (M, 5, 4, 4) true keypoint poses.
+    """
+
+    points: np.ndarray
+    colours: np.ndarray
+    prob: np.ndarray
+    z: np.ndarray
+    x: np.ndarray
+    poses: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @staticmethod
+    def concat(sets: list[CloudSet]) -> CloudSet:
+        return CloudSet(*(np.concatenate([getattr(s, f) for s in sets]) for f in ("points", "colours", "prob", "z", "x", "poses")))
+
+
+def _random_goals(sim: ClothSim, tpl: ClothTemplate, params: KeypointDataParams, rng: np.random.Generator, scale: float = 1.0):
+    """Grasp 1..controls keypoints in every world and draw goals (moves, lifts and turns up to
+    ``scale`` times the params') that do not stretch the cloth."""
+    rest_s = tpl.midline_arclength()
+    kp_s = {int(k): rest_s[int(np.flatnonzero(tpl.midline == k)[0])] for k in tpl.keypoints}
+    grasps, goals = [], []
+    pos = sim.positions
+    for w in range(sim.num_worlds):
+        k = int(rng.integers(1, params.controls + 1))
+        chosen = rng.choice(tpl.keypoints, size=k, replace=False)
+        for _ in range(20):
+            angle = rng.uniform(0, 2 * np.pi, k)
+            r = scale * params.move * np.sqrt(rng.uniform(0, 1, k))
+            target = pos[w][chosen] + np.c_[r * np.cos(angle), r * np.sin(angle), rng.uniform(0, scale * params.lift, k)]
+            # Two controls no farther apart than 97 % of the material between them.
+            if all(
+                np.linalg.norm(target[i] - target[j]) < 0.97 * abs(kp_s[int(chosen[i])] - kp_s[int(chosen[j])])
+                for i in range(k)
+                for j in range(i)
+            ):
+                break
+        else:
+            target = pos[w][chosen] + [0.0, 0.0, scale * params.lift]
+        for v, t in zip(chosen, target):
+            g = sim.grasp(tpl.grasp_region(int(v), params.grasp_radius), world=w)
+            g_goal = t - pos[w][v] + g.centre
+            g_goal[2] = max(g_goal[2], g.centre[2])
+            grasps.append(g)
+            goals.append(Pose(g_goal, [0.0, 0.0, scale * rng.uniform(-params.turn, params.turn)]))
+    return grasps, goals
+
+
+def _simulate(tpl: ClothTemplate, material: MaterialConfig, sim_cfg: SimConfig, start: np.ndarray, count: int,
+              params: KeypointDataParams, seed: int, rounds: int, device: str, scale: float) -> Shapes:
+    rng = np.random.default_rng(seed)
+    sim = ClothSim(tpl, material, sim_cfg, num_worlds=count, device=device, initial=start)
+    held: list = []
+    for r in range(rounds):
+        grasps, goals = _random_goals(sim, tpl, params, rng, scale)
+        sim.move(grasps, goals)
+        sim.settle(max_steps=params.hold_steps)
+        last = r == rounds - 1
+        let_go = rng.random(count) < params.release_share if last else np.ones(count, bool)
+        for g in grasps:
+            if let_go[g.world]:
+                sim.release(g)
+        if let_go.any():
+            sim.settle(max_steps=params.release_steps)
+        held = grasps
+    pos = sim.positions
+    held = [g for g in held if g.active]
+    most = max(1, max(sum(g.world == w for g in held) for w in range(count)))
+    controls = np.full((count, most, 3), np.nan)
+    filled = np.zeros(count, int)
+    for g in held:
+        controls[g.world, filled[g.world]] = pos[g.world][g.vertices].mean(axis=0)
+        filled[g.world] += 1
+    return Shapes(pos.astype(np.float32), controls.astype(np.float32))
+
+
+class ShapeMaker:
+    """Makes random shapes near a start shape; holds worker processes between calls.
+
+    Args:
+        template, material, sim_cfg: the estimator's cloth and simulator settings.
+        params: counts and ranges of the random moves.
+        device: simulator device; on ``"cpu"`` the worlds are split over ``params.workers``
+            processes (Warp runs CPU kernels on one thread).
+    """
+
+    def __init__(self, template: ClothTemplate, material: MaterialConfig, sim_cfg: SimConfig,
+                 params: KeypointDataParams, device: str = "cpu"):
+        self.template, self.material, self.sim_cfg, self.params, self.device = template, material, sim_cfg, params, device
+        self._pool = None
+        if device == "cpu" and params.workers > 1:
+            self._pool = ProcessPoolExecutor(max_workers=params.workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __enter__(self) -> ShapeMaker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def make(self, start: np.ndarray, count: int, seed: int, rounds: int = 1, scale: float = 1.0) -> Shapes:
+        """``count`` shapes from ``start`` (V, 3), each after ``rounds`` random moves of up to
+        ``scale`` times the params' sizes; the same seed gives the same shapes."""
+        start = np.asarray(start, np.float64)
+        if start.shape != (self.template.num_vertices, 3):
+            raise ValueError(f"start shape must be ({self.template.num_vertices}, 3) for this template, got {start.shape}")
+        args = (self.template, self.material, self.sim_cfg, start)
+        if self._pool is None:
+            return _simulate(*args, count, self.params, seed, rounds, self.device, scale)
+        sizes = [len(c) for c in np.array_split(np.arange(count), self.params.workers) if len(c)]
+        futures = [
+            self._pool.submit(_simulate, *args, n, self.params, seed * 1000 + i, rounds, self.device, scale) for i, n in enumerate(sizes)
+        ]
+        parts = [f.result() for f in futures]
+        most = max(p.controls.shape[1] for p in parts)
+        pad = [np.pad(p.controls, ((0, 0), (0, most - p.controls.shape[1]), (0, 0)), constant_values=np.nan) for p in parts]
+        return Shapes(np.concatenate([p.positions for p in parts]), np.concatenate(pad))
+
+
+def jittered_camera(cam: PinholeCamera, target: np.ndarray, shift: float, tilt: float, rng: np.random.Generator) -> PinholeCamera:
+    """The camera moved by up to ``shift`` (m) and turned to look near ``target`` (tilted by up to ``tilt`` rad)."""
+    eye = cam.pose[:3, 3] + rng.uniform(-shift, shift, 3)
+    dist = np.linalg.norm(target - eye)
+    aim = target + rng.normal(0.0, tilt, 3) * dist * [1, 1, 0]
+    up = -cam.pose[:3, 1]  # image up = -y of the optical frame
+    return cam.with_pose(look_at(eye, aim, up))
+
+
+def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params: KeypointDataParams, points: int,
+                  render_cfg: RenderConfig, seed: int, progress=None) -> CloudSet:
+    """Render every shape ``params.views`` times and label ``points`` points of each cloud."""
+    from tiebot.render.rgbd import ClothMesh, Renderer  # PyBullet: only where clouds are rendered
+
+    rng = np.random.default_rng(seed)
+    aspect = float(np.ptp(tpl.vertices[:, 0]) / np.ptp(tpl.vertices[:, 1]))
+    out: dict[str, list] = {k: [] for k in ("points", "colours", "prob", "z", "x", "poses")}
+    with Renderer(render_cfg, seed=seed) as renderer:
+        for s, verts in enumerate(shapes.positions.astype(np.float64)):
+            poses = keypoint_poses(verts, tpl.faces, tpl.uv, tpl.keypoints)
+            geodesics = geodesic_distances(verts, tpl.faces, tpl.keypoints)
+            for _ in range(params.views):
+                view_cam = jittered_camera(cam, verts.mean(axis=0), params.camera_shift, params.camera_tilt, rng)
+                view = renderer.render(view_cam, [ClothMesh(verts, tpl.faces, tpl.uv, aspect)])
+                depth = view.depth + rng.normal(0.0, params.depth_noise, view.depth.shape).astype(np.float32)
+                pts, rc = view_cam.backproject(depth, view.cloth_mask)
+                col = view.color[rc[:, 0], rc[:, 1]].astype(np.float32) / 255.0
+                controls = shapes.controls[s][np.isfinite(shapes.controls[s]).all(axis=1)]
+                if len(controls) and rng.random() < params.occlude_share:
+                    # A hand holding the cloth hides the points around it from above.
+                    c = controls[rng.integers(len(controls))]
+                    keep = np.linalg.norm(pts[:, :2] - c[:2], axis=1) > params.occlude_radius
+                    if keep.sum() >= points // 4:
+                        pts, col = pts[keep], col[keep]
+                if len(pts) == 0:
+                    continue
+                pick = rng.choice(len(pts), points, replace=len(pts) < points)
+                pts, col = pts[pick], col[pick]
+                prob, z, x = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma, geodesics)
+                for k, v in zip(out, (pts, col, prob, z, x, poses)):
+                    out[k].append(np.asarray(v, np.float32))
+            if progress is not None:
+                progress.update(1)
+    return CloudSet(*(np.stack(out[k]) for k in out))
