@@ -19,6 +19,7 @@ are not relied on to name the same material point across frames.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +85,7 @@ def evaluate_tie1(cfg: Config, folder: Path, detectors: dict, out_dir: Path) -> 
         raise FileNotFoundError(f"keypoints.eval.real: {folder} has no {FRAMES[0]}_pc.glb (the paper's tie1 data)")
     world = data_to_world(folder)
     rows, tiles = [], []
-    views = {n: frame for n, frame, _, _ in real_views(cfg, folder)}
+    views = {n: dataclasses.replace(frame, mask=mask) for n, frame, mask, _ in real_views(cfg, folder)}
     for n in FRAMES:
         verts, f = authors_mesh(folder, n)
         verts = world(verts)
@@ -99,13 +100,13 @@ def evaluate_tie1(cfg: Config, folder: Path, detectors: dict, out_dir: Path) -> 
     table = pd.DataFrame(rows)
     means = table.groupby("method")[["position", "z", "z_unsigned", "x"]].mean()
     best = means["position"].idxmin()
-    from tiebot.stages.keypoints import draw_keypoints
+    from tiebot.stages.keypoints import keypoint_closeup
 
     cam = PinholeCamera.from_config(cfg.camera)
     for _, r in table[table.method == best].iterrows():
-        img = draw_keypoints(views[r["frame"]].color, cam, r["_poses"], truth=r["_true"])
+        img = keypoint_closeup(views[r["frame"]], cam, r["_poses"], r["_true"])
         tiles.append(caption(img, f"tie1 {r['frame']} ({best}): {100 * r['position']:.1f} cm"))
     out = Path(out_dir)
     write_text(out / "real_tie1.csv", table.drop(columns=["_poses", "_true"]).to_csv(index=False, float_format="%.6g"))
-    write_png(out / "real_tie1.png", contact_sheet(tiles, 4)[::2, ::2])
+    write_png(out / "real_tie1.png", contact_sheet(tiles, 4))
     return {"figure_method": best, **{m: {k: round(float(v), 4) for k, v in means.loc[m].items()} for m in means.index}}

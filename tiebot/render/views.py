@@ -62,3 +62,21 @@ def write_png(path, rgb: np.ndarray) -> None:
         if not ok:
             raise RuntimeError(f"{path}: PNG encoding failed")
         tmp.write_bytes(buf.tobytes())
+
+
+def crop_around(img: np.ndarray, pixels: np.ndarray, size: tuple[int, int] = (400, 300), margin: int = 30) -> np.ndarray:
+    """The part of ``img`` around ``pixels`` (N, 2) (u, v), with ``margin``, scaled to fit
+    ``size`` (width, height) and padded white: a close-up of the cloth for figures."""
+    h, w = img.shape[:2]
+    p = np.asarray(pixels, float).reshape(-1, 2)
+    p = p[np.isfinite(p).all(axis=1)]
+    if len(p) == 0:
+        p = np.array([[0, 0], [w - 1, h - 1]], float)
+    u0, v0 = np.clip(np.floor(p.min(axis=0)) - margin, 0, [w - 1, h - 1]).astype(int)
+    u1, v1 = np.clip(np.ceil(p.max(axis=0)) + margin, 0, [w - 1, h - 1]).astype(int)
+    crop = img[v0 : v1 + 1, u0 : u1 + 1]
+    s = min(size[0] / crop.shape[1], size[1] / crop.shape[0])
+    crop = cv2.resize(crop, (max(1, int(crop.shape[1] * s)), max(1, int(crop.shape[0] * s))), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
+    out = np.full((size[1], size[0], 3), 255, np.uint8)
+    out[: crop.shape[0], : crop.shape[1]] = crop
+    return out

@@ -39,7 +39,7 @@ from tiebot.perception.keypoints import KeypointDetector
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.render.views import caption, contact_sheet, write_png
-from tiebot.stages.keypoints import demo_template, draw_keypoints, frame_cloud, recording_camera, true_shape
+from tiebot.stages.keypoints import demo_template, frame_cloud, keypoint_closeup, recording_camera, true_shape
 
 log = logging.getLogger(__name__)
 
@@ -139,9 +139,9 @@ def run(
         cam = frame_camera(seg.calibration, f)
         for m in ("Iterative", "RS"):
             r = per_frame[(per_frame.method == m) & (per_frame.frame == t)].iloc[0]
-            img = draw_keypoints(f.color, cam, poses[m, t], truth=truths[t])
+            img = keypoint_closeup(f, cam, poses[m, t], truths[t])
             tiles.append(caption(img, f"{m} frame {t}: {100 * r.position:.1f} cm, z {r.z:.0f}, x {r.x:.0f} deg"))
-    write_png(out / "table3.png", contact_sheet(tiles, 2)[::2, ::2])
+    write_png(out / "table3.png", contact_sheet(tiles, 2))
     metrics = {
         "case": ev.case,
         "frames": frames,

@@ -35,7 +35,7 @@ from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.render.camera import PinholeCamera
-from tiebot.render.views import KEYPOINT_COLORS, caption, contact_sheet, write_png
+from tiebot.render.views import KEYPOINT_COLORS, caption, contact_sheet, crop_around, write_png
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +62,18 @@ def draw_keypoints(img: np.ndarray, cam: PinholeCamera, poses: np.ndarray, axis:
             if d > 0:
                 cv2.circle(out, (int(round(u)), int(round(v))), 10, KEYPOINT_COLORS[k % len(KEYPOINT_COLORS)], 2, cv2.LINE_AA)
     return out
+
+
+def keypoint_closeup(frame: Frame, cam: PinholeCamera, poses: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
+    """:func:`draw_keypoints` over the frame, cropped to the tie (its mask and the keypoints)."""
+    img = draw_keypoints(frame.color, cam, poses, truth=truth)
+    pix = [cam.project(poses[:, :3, 3])[0]]
+    if truth is not None:
+        pix.append(cam.project(truth[:, :3, 3])[0])
+    if frame.mask is not None and frame.mask.any():
+        rows, cols = np.nonzero(frame.mask)
+        pix.append(np.c_[cols, rows])
+    return crop_around(img, np.concatenate(pix))
 
 
 def demo_template(cfg: Config, truth: Recording) -> ClothTemplate:
@@ -122,11 +134,11 @@ def predict_recording(cfg: Config, detector: KeypointDetector, tpl: ClothTemplat
             out.write(Frame(index=f.index, t_ns=f.t_ns, color=f.color, depth=f.depth, camera_pose=f.camera_pose,
                             points=f.points, point_colors=f.point_colors, keypoints=poses))
             if f.index in sheet and poses is not None:
-                tiles.append(caption(draw_keypoints(f.color, frame_camera(rec.calibration, f), poses, truth=true), f"{case} frame {f.index}"))
+                tiles.append(caption(keypoint_closeup(f, frame_camera(rec.calibration, f), poses, true), f"{case} frame {f.index}"))
     table = pd.DataFrame(rows)
     write_text(report_dir / "keypoints" / f"{case}.csv", table.to_csv(index=False, float_format="%.6g"))
     if tiles:
-        write_png(report_dir / "keypoints" / f"{case}.png", contact_sheet(tiles, 4)[::2, ::2])
+        write_png(report_dir / "keypoints" / f"{case}.png", contact_sheet(tiles, 4))
     summary = {"frames": len(rec), "flagged": int((table["flag"] != "").sum()),
                "runtime_s_per_frame_median": round(float(table["runtime_s"].median()), 4)}
     for k in ("position", "z", "x"):
