@@ -124,18 +124,16 @@ def point_labels(
     keypoints: np.ndarray,
     points: np.ndarray,
     sigma: float,
-    geodesics: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Training labels of points (N, 3) on or next to the surface (each takes its nearest triangle).
 
     Args:
         sigma: width (m) of the keypoint probability p = exp(-d²/2σ²), d geodesic.
-        geodesics: (K, V) from :func:`geodesic_distances`, when already computed for this shape.
 
     Returns:
         prob (N, K), z axes (N, 3) and x axes (N, 3), float32.
     """
-    dist = geodesic_distances(vertices, faces, keypoints) if geodesics is None else geodesics  # (K, V)
+    dist = geodesic_distances(vertices, faces, keypoints)  # (K, V)
     face, bary = closest_faces(vertices, faces, points)
     tri = faces[face]
     d = np.einsum("nc,knc->nk", bary, dist[:, tri])

@@ -20,6 +20,7 @@ are not relied on to name the same material point across frames.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +31,6 @@ from tiebot.cloth.keypoint_frames import geodesic_distances, orthonormal_frame, 
 from tiebot.config import Config
 from tiebot.eval.keypoints import pose_errors
 from tiebot.eval.real_tie1 import FRAMES, data_to_world, load_cloud, real_views
-from tiebot.io.atomic import write_text
-from tiebot.render.camera import PinholeCamera
-from tiebot.render.views import caption, contact_sheet, write_png
 
 
 def authors_mesh(folder: Path, frame: int) -> tuple[np.ndarray, np.ndarray]:
@@ -75,16 +73,24 @@ def reference_poses(vertices: np.ndarray, faces: np.ndarray, keypoints: np.ndarr
     return poses
 
 
-def evaluate_tie1(cfg: Config, folder: Path, detectors: dict, out_dir: Path) -> dict:
-    """Run each detector on the 13 real clouds; errors against the authors' meshes (metres).
+@dataclass
+class Tie1Result:
+    """Per frame and detector: ``table`` (errors; columns ``_poses``, ``_true`` hold the predicted
+    and reference poses), ``means`` per detector, and ``views``: frame number → the cloud splatted
+    into our camera (for figures)."""
 
-    Writes ``<out_dir>/real_tie1.csv`` and ``real_tie1.png``; returns the means.
-    """
+    table: pd.DataFrame
+    means: pd.DataFrame
+    views: dict
+
+
+def evaluate_tie1(cfg: Config, folder: Path, detectors: dict) -> Tie1Result:
+    """Run each detector on the 13 real clouds; errors against the authors' meshes (metres)."""
     folder = Path(folder)
     if not (folder / f"{FRAMES[0]}_pc.glb").is_file():
         raise FileNotFoundError(f"keypoints.eval.real: {folder} has no {FRAMES[0]}_pc.glb (the paper's tie1 data)")
     world = data_to_world(folder)
-    rows, tiles = [], []
+    rows = []
     views = {n: dataclasses.replace(frame, mask=mask) for n, frame, mask, _ in real_views(cfg, folder)}
     for n in FRAMES:
         verts, f = authors_mesh(folder, n)
@@ -98,15 +104,4 @@ def evaluate_tie1(cfg: Config, folder: Path, detectors: dict, out_dir: Path) -> 
             rows.append({"frame": n, "method": name, "position": float(e["position"].mean()), "z": float(e["z"].mean()),
                          "z_unsigned": float(np.minimum(e["z"], 180 - e["z"]).mean()), "x": float(e["x"].mean()), "_poses": k.poses, "_true": true})
     table = pd.DataFrame(rows)
-    means = table.groupby("method")[["position", "z", "z_unsigned", "x"]].mean()
-    best = means["position"].idxmin()
-    from tiebot.stages.keypoints import keypoint_closeup
-
-    cam = PinholeCamera.from_config(cfg.camera)
-    for _, r in table[table.method == best].iterrows():
-        img = keypoint_closeup(views[r["frame"]], cam, r["_poses"], r["_true"])
-        tiles.append(caption(img, f"tie1 {r['frame']} ({best}): {100 * r['position']:.1f} cm"))
-    out = Path(out_dir)
-    write_text(out / "real_tie1.csv", table.drop(columns=["_poses", "_true"]).to_csv(index=False, float_format="%.6g"))
-    write_png(out / "real_tie1.png", contact_sheet(tiles, 4))
-    return {"figure_method": best, **{m: {k: round(float(v), 4) for k, v in means.loc[m].items()} for m in means.index}}
+    return Tie1Result(table, table.groupby("method")[["position", "z", "z_unsigned", "x"]].mean(), views)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tiebot.cloth.keypoint_frames import geodesic_distances, keypoint_poses, point_labels
+from tiebot.cloth.keypoint_frames import keypoint_poses, point_labels
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
 from tiebot.config import KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
@@ -188,7 +188,7 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
     with Renderer(render_cfg, seed=seed) as renderer:
         for s, verts in enumerate(shapes.positions.astype(np.float64)):
             poses = keypoint_poses(verts, tpl.faces, tpl.uv, tpl.keypoints)
-            geodesics = geodesic_distances(verts, tpl.faces, tpl.keypoints)
+            clouds = []
             for _ in range(params.views):
                 view_cam = jittered_camera(cam, verts.mean(axis=0), params.camera_shift, params.camera_tilt, rng)
                 view = renderer.render(view_cam, [ClothMesh(verts, tpl.faces, tpl.uv, aspect)])
@@ -205,10 +205,15 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                 if len(pts) == 0:
                     continue
                 pick = rng.choice(len(pts), points, replace=len(pts) < points)
-                pts, col = pts[pick], col[pick]
-                prob, z, x = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma, geodesics)
-                for k, v in zip(out, (pts, col, prob, z, x, poses)):
-                    out[k].append(np.asarray(v, np.float32))
+                clouds.append((pts[pick], col[pick]))
+            if clouds:
+                # One labelling per shape: geodesics, the closest-point scene and the axes once.
+                pts = np.concatenate([c[0] for c in clouds])
+                labels = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma)
+                for i, (p, col) in enumerate(clouds):
+                    rows = slice(i * points, (i + 1) * points)
+                    for k, v in zip(out, (p, col, *(lab[rows] for lab in labels), poses)):
+                        out[k].append(np.asarray(v, np.float32))
             if progress is not None:
                 progress.update(1)
     return CloudSet(*(np.stack(out[k]) for k in out))

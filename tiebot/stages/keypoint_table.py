@@ -23,7 +23,6 @@ Writes ``<reports>/table3/`` (``table3.md``, ``table3.csv``, ``frames.csv``, ``t
 from __future__ import annotations
 
 import json
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -32,16 +31,16 @@ import pandas as pd
 from tiebot.cloth.template import load_template
 from tiebot.config import Config
 from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
+from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import RecordingError, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
+from tiebot.render.camera import PinholeCamera
 from tiebot.render.views import caption, contact_sheet, write_png
-from tiebot.stages.keypoints import demo_template, frame_cloud, keypoint_closeup, recording_camera, true_shape
-
-log = logging.getLogger(__name__)
+from tiebot.stages.keypoints import frame_cloud, keypoint_closeup, recording_camera
 
 PAPER = {"Iterative": (0.028, 10.68, 14.41), "RS": (0.183, 49.0, 68.76)}  # m, deg, deg (paper Table 3)
 
@@ -76,6 +75,20 @@ def table_markdown(summary: pd.DataFrame, case: str, frames: list[int]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def write_tie1(cfg: Config, res, out: Path) -> dict:
+    """``real_tie1.csv`` and ``real_tie1.png`` (the detector with the lowest position error);
+    returns the means per detector."""
+    best = res.means["position"].idxmin()
+    cam = PinholeCamera.from_config(cfg.camera)
+    tiles = []
+    for _, r in res.table[res.table.method == best].iterrows():
+        img = keypoint_closeup(res.views[r["frame"]], cam, r["_poses"], r["_true"])
+        tiles.append(caption(img, f"tie1 {r['frame']} ({best}): {100 * r['position']:.1f} cm"))
+    write_text(out / "real_tie1.csv", res.table.drop(columns=["_poses", "_true"]).to_csv(index=False, float_format="%.6g"))
+    write_png(out / "real_tie1.png", contact_sheet(tiles, 4))
+    return {"figure_method": best, **{m: {k: round(float(v), 4) for k, v in res.means.loc[m].items()} for m in res.means.index}}
 
 
 def run(
@@ -125,7 +138,7 @@ def run(
         if ev.real:
             from tiebot.eval.real_keypoints import evaluate_tie1
 
-            real = evaluate_tie1(cfg, Path(ev.real), {"Initial": initial, "RS": rs, "Iterative (last)": trainer.detector(current)}, report_dir / "table3")
+            real = evaluate_tie1(cfg, Path(ev.real), {"Initial": initial, "RS": rs, "Iterative (last)": trainer.detector(current)})
     per_frame = pd.DataFrame(rows)
     order = ["Iterative", "RS", "Initial"]
     summary = per_frame.groupby("method")[["position", "z", "x"]].mean().loc[order]
@@ -142,6 +155,8 @@ def run(
             img = keypoint_closeup(f, cam, poses[m, t], truths[t])
             tiles.append(caption(img, f"{m} frame {t}: {100 * r.position:.1f} cm, z {r.z:.0f}, x {r.x:.0f} deg"))
     write_png(out / "table3.png", contact_sheet(tiles, 2))
+    if real is not None:
+        real = write_tie1(cfg, real, out)
     metrics = {
         "case": ev.case,
         "frames": frames,

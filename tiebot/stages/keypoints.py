@@ -24,13 +24,13 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from tiebot.cloth.material import transfer
-from tiebot.cloth.template import ClothTemplate, load_template, make_tie
+from tiebot.cloth.template import ClothTemplate, load_template
 from tiebot.config import Config
 from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
+from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Frame, Recording, RecordingError, RecordingWriter, read_recording
-from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
+from tiebot.nets.keypoint_train import save_checkpoint
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
@@ -74,23 +74,6 @@ def keypoint_closeup(frame: Frame, cam: PinholeCamera, poses: np.ndarray, truth:
         rows, cols = np.nonzero(frame.mask)
         pix.append(np.c_[cols, rows])
     return crop_around(img, np.concatenate(pix))
-
-
-def demo_template(cfg: Config, truth: Recording) -> ClothTemplate:
-    """The demo's own tie (its true meshes' topology), checked against the recording."""
-    tpl = make_tie(cfg.demo.tie)
-    n = len(truth.frames[0].mesh_gt[0]) if truth.frames and truth.frames[0].mesh_gt is not None else -1
-    if n != tpl.num_vertices:
-        raise RecordingError(
-            f"{truth.path}: topic '/tie/mesh_gt' has {n} vertices but params demo.tie makes {tpl.num_vertices} "
-            "(run `dvc repro demo`)"
-        )
-    return tpl
-
-
-def true_shape(truth_tpl: ClothTemplate, truth: Recording, frame: int, tpl: ClothTemplate) -> np.ndarray:
-    """The true mesh of ``frame`` carried over to the estimator's template (V, 3), by UV."""
-    return transfer(truth_tpl.uv, truth_tpl.faces, truth.frames[frame].mesh_gt[0], tpl.uv)
 
 
 def frame_cloud(rec: Recording, index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -176,8 +159,7 @@ def run(
         net, report = trainer.train_near(start, seed=cfg.seed)
     save_checkpoint(model_path, net, cfg.keypoints.net, {"trained_near": "knot frame 0", **report.summary()})
     write_text(report_dir / "keypoints" / "training.csv", pd.DataFrame(report.history).to_csv(index_label="step", float_format="%.6g"))
-    net, net_params, _ = load_checkpoint(model_path)
-    detector = KeypointDetector(net, net_params, cfg.keypoints.decode, seed=cfg.seed)
+    detector = KeypointDetector(net.cpu(), cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
     metrics: dict = {"initial_training": report.summary()}
     names = [c for c in (cases or cfg.demo.cases) if c in TIE_CASES]
     for case in names:

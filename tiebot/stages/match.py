@@ -22,9 +22,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from tiebot.cloth.material import MaterialLocator
-from tiebot.cloth.template import make_tie, make_towel
 from tiebot.config import Config
 from tiebot.eval.perception import match_errors
+from tiebot.eval.truth import demo_template
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Frame, Recording, RecordingError, RecordingWriter, read_recording
 from tiebot.perception.match import MatchResult, filter_and_lift, make_matcher
@@ -40,14 +40,7 @@ def truth_locator(cfg: Config, truth: Recording) -> MaterialLocator | None:
     """UV lookup for a demo recording's true mesh (``None`` without ground truth)."""
     if not truth.frames or truth.frames[0].uv_gt is None or truth.frames[0].mesh_gt is None:
         return None
-    cloth = truth.metadata.get("tiebot", {}).get("cloth", "tie")
-    tpl = make_tie(cfg.demo.tie) if cloth == "tie" else make_towel(cfg.demo.towel)
-    n = len(truth.frames[0].mesh_gt[0])
-    if tpl.num_vertices != n:
-        raise RecordingError(
-            f"{truth.path}: topic '/tie/mesh_gt' has {n} vertices but params demo.{cloth} makes {tpl.num_vertices}; "
-            "the recording was made with other demo parameters (run `dvc repro demo`)"
-        )
+    tpl = demo_template(cfg, truth)
     return MaterialLocator(tpl.uv, tpl.faces)
 
 
