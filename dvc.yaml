@@ -58,7 +58,7 @@ stages:
       - data/demo
       - tiebot/cli.py
       - tiebot/config.py
-      - tiebot/eval
+      - tiebot/eval/perception.py
       - tiebot/io
       - tiebot/nets
       - tiebot/perception
@@ -86,7 +86,8 @@ stages:
       - tiebot/config.py
       - tiebot/cloth/material.py
       - tiebot/cloth/template.py
-      - tiebot/eval
+      - tiebot/eval/perception.py
+      - tiebot/eval/truth.py
       - tiebot/io
       - tiebot/nets
       - tiebot/perception
@@ -158,7 +159,10 @@ stages:
       - tiebot/real2sim/keypoint_data.py
       - tiebot/real2sim/keypoint_retrain.py
       - tiebot/render
-      - tiebot/eval
+      - tiebot/eval/keypoints.py
+      - tiebot/eval/real_keypoints.py
+      - tiebot/eval/real_tie1.py
+      - tiebot/eval/truth.py
       - tiebot/stages/keypoints.py
       - tiebot/stages/keypoint_table.py
     params:
@@ -173,8 +177,117 @@ stages:
       - render
       - keypoints
     outs:
+      - models/keypoints/table3
       - reports/table3:
           cache: false
     metrics:
       - reports/metrics/keypoint_table.json:
+          cache: false
+  mesh_align:
+    foreach: [knot, flip, ring_lift, fold]
+    do:
+      cmd: tiebot mesh_align --params params.yaml --case ${item} --templates data/templates --input data/segment --truth data/demo --out data/mesh
+      deps:
+        - data/templates/tie.ply
+        - data/segment/${item}.mcap
+        - data/demo/${item}.mcap
+        - tiebot/cli.py
+        - tiebot/config.py
+        - tiebot/cloth/sim.py
+        - tiebot/cloth/template.py
+        - tiebot/cloth/material.py
+        - tiebot/eval/mesh_error.py
+        - tiebot/eval/truth.py
+        - tiebot/real2sim/align.py
+        - tiebot/stages/mesh_align.py
+      params:
+        - profile
+        - profiles
+        - seed
+        - sim
+        - tie_material
+        - demo.tie
+        - render.front_color
+        - render.back_color
+        - mesh_sequence.align
+        - mesh_sequence.initial_mesh
+      outs:
+        - data/mesh/${item}/align
+  mesh_sequence:
+    foreach: ${mesh_sequence.segments}
+    do:
+      cmd: tiebot mesh_sequence --params params.yaml --segment ${key} --input data/segment --matches data/match --models models/keypoints --out data/mesh
+      deps:
+        - data/segment/${item.case}.mcap
+        - data/match/${item.case}.mcap
+        - data/mesh/${item.case}/${item.prev}
+        - models/keypoints/initial.pt
+        - tiebot/cli.py
+        - tiebot/config.py
+        - tiebot/cloth
+        - tiebot/nets
+        - tiebot/perception/keypoints.py
+        - tiebot/real2sim/hfm.py
+        - tiebot/real2sim/keypoint_data.py
+        - tiebot/real2sim/keypoint_retrain.py
+        - tiebot/render
+        - tiebot/stages/mesh_sequence.py
+      params:
+        - profile
+        - profiles
+        - seed
+        - sim
+        - tie_material
+        - render
+        - keypoints
+        - mesh_sequence.methods
+        - mesh_sequence.retrain_methods
+        - mesh_sequence.hfm
+        - mesh_sequence.cpd
+        - mesh_sequence.segments.${key}
+      outs:
+        - data/mesh/${item.case}/${key}:
+            persist: true   # a killed run resumes from its last finished frame (progress.json)
+  real2sim_table:
+    cmd: tiebot real2sim_table --params params.yaml --truth data/demo --input data/segment --meshes data/mesh --models models/keypoints --reports reports
+    deps:
+      - data/demo
+      - data/segment
+      - data/mesh
+      - tiebot/cli.py
+      - tiebot/config.py
+      - models/keypoints/initial.pt
+      - tiebot/cloth
+      - tiebot/eval/mesh_error.py
+      - tiebot/eval/real_keypoints.py
+      - tiebot/eval/real_mesh.py
+      - tiebot/eval/real_tie1.py
+      - tiebot/nets
+      - tiebot/perception/keypoints.py
+      - tiebot/real2sim/align.py
+      - tiebot/real2sim/hfm.py
+      - tiebot/stages/mesh_align.py
+      - tiebot/render
+      - tiebot/stages/real2sim_table.py
+    params:
+      - profile
+      - profiles
+      - seed
+      - render
+      - mesh_sequence.methods
+      - mesh_sequence.segments
+      - mesh_sequence.real
+      - mesh_sequence.hfm
+      - mesh_sequence.align
+      - sim
+      - tie_material
+      - keypoints.net
+      - keypoints.decode
+      - template.tie.keypoint_fractions
+      - camera
+    outs:
+      - reports/table2:
+          cache: false
+    metrics:
+      - reports/metrics/mesh_sequence.json:
           cache: false

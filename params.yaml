@@ -150,6 +150,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     depth_noise: 0.001
     occlude_share: 0.5
     occlude_radius: 0.045
+    side_swap: 0.5      # views with the tie turned over (front/back swapped): z must follow colour
     workers: 2
   train:
     lr: 0.003           # the paper's 1e-4 needs its 80 epochs (paper profile); 400 CPU steps need more
@@ -170,6 +171,38 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     case: knot
     frames: 4
     real: ../shared/data/tiebot-web/tie1
+
+
+mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM; docs/real2sim.md)
+  methods: [ours, no_fm, no_kp, no_lf, cpd]
+  workers: 2            # a segment's methods run side by side (one per core)
+  retrain_methods: [ours, no_fm, no_lf]
+  hfm:
+    match_radius: 0.01
+    max_controls: 40
+    max_displacement: 0.15
+    keypoint_radius: 0.02
+    keypoint_max_jump: 0.12
+    keypoint_max_turn: 0.6
+    settle_steps: 60
+    chamfer_threshold: 0.01
+    max_retrains: 1     # per segment and method: a retrain is ~100 s on 2 cores
+    cloud_points: 3000
+  cpd: {alpha: 2.0, beta: 0.1, iterations: 50, points: 1500}
+  align: {side: auto, scale: false, settle_steps: 300}
+  real: ../shared/data/tiebot-web/tie1   # real tie1: alignment on frame 185, w/o-FM fit frame to frame (null: skip)
+  initial_mesh:         # case -> PLY (the template's topology) to start from instead of the alignment, or "truth"
+    ring_lift: truth    # (a synthetic demo's first mesh: the paper's hand alignment); the ring lies across itself
+  segments:             # one DVC stage each, cut at the demo's phase starts; hfm: per-segment overrides
+    knot-0: {case: knot, index: 0, prev: align}
+    knot-1: {case: knot, index: 1, prev: knot-0}
+    knot-2: {case: knot, index: 2, prev: knot-1}
+    knot-3: {case: knot, index: 3, prev: knot-2}
+    knot-4: {case: knot, index: 4, prev: knot-3}
+    knot-5: {case: knot, index: 5, prev: knot-4}
+    flip-0: {case: flip, index: 0, prev: align}
+    ring_lift-0: {case: ring_lift, index: 0, prev: align}
+    fold-0: {case: fold, index: 0, prev: align}
 
 profiles:
   paper:                # deep-merged over the values above when profile: paper

@@ -19,6 +19,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -37,19 +38,62 @@ from prefect import flow, task  # noqa: E402
 from prefect.cache_policies import INPUTS  # noqa: E402
 
 
+_VAR = re.compile(r"\$\{([^}]+)\}")
+
+
+def _lookup(ctx: dict, path: str):
+    """``a.b.c`` in nested dicts (DVC's templating paths)."""
+    value = ctx
+    for part in path.strip().split("."):
+        if not isinstance(value, dict) or part not in value:
+            raise KeyError(f"dvc.yaml: ${{{path}}} is not defined (params.yaml or the foreach item)")
+        value = value[part]
+    return value
+
+
+def _interp(obj, ctx: dict):
+    """DVC's ``${...}`` substitution in strings, lists and dicts (keys included)."""
+    if isinstance(obj, str):
+        whole = _VAR.fullmatch(obj)
+        if whole:
+            return _lookup(ctx, whole.group(1))
+        return _VAR.sub(lambda m: str(_lookup(ctx, m.group(1))), obj)
+    if isinstance(obj, list):
+        return [_interp(o, ctx) for o in obj]
+    if isinstance(obj, dict):
+        return {_interp(k, ctx): _interp(v, ctx) for k, v in obj.items()}
+    return obj
+
+
+def _expand(spec: dict, params: dict) -> dict[str, dict]:
+    """Stages with ``foreach``/``do`` expanded as DVC names them: ``name@key`` (dict items) or
+    ``name@item`` (list items)."""
+    out = {}
+    for name, st in spec.items():
+        if "foreach" not in st:
+            out[name] = _interp(st, params)
+            continue
+        items = _interp(st["foreach"], params)
+        pairs = items.items() if isinstance(items, dict) else ((str(i), i) for i in items)
+        for key, item in pairs:
+            out[f"{name}@{key}"] = _interp(st["do"], {**params, "item": item, "key": key})
+    return out
+
+
 def load_stages(root: Path = ROOT) -> dict[str, dict]:
-    """Stages of dvc.yaml, in file order, with deps/outs/params normalised to lists of str."""
-    spec = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
+    """Stages of dvc.yaml (``foreach`` expanded), in file order, with deps/outs/params as lists of str."""
+    params = yaml.safe_load((root / "params.yaml").read_text()) or {}
+    spec = _expand(yaml.safe_load((root / "dvc.yaml").read_text())["stages"], params)
     out = {}
     for name, st in spec.items():
         outs = []
         for key in ("outs", "metrics", "plots"):
             for o in st.get(key, []) or []:
                 outs.append(next(iter(o)) if isinstance(o, dict) else o)
-        params = []
+        params_used = []
         for p in st.get("params", []) or []:
-            params += list(p) if isinstance(p, dict) else [p]
-        out[name] = {"cmd": st["cmd"], "deps": list(st.get("deps", [])), "outs": outs, "params": params}
+            params_used += list(p) if isinstance(p, dict) else [p]
+        out[name] = {"cmd": st["cmd"], "deps": list(st.get("deps", [])), "outs": outs, "params": params_used}
     return out
 
 
@@ -79,13 +123,21 @@ def _hash_path(h: hashlib._Hash, path: Path) -> None:
         h.update(b"<missing>")
 
 
+def _param(params: dict, key: str):
+    """A params value by DVC's dotted key (``demo.tie``); None if absent."""
+    try:
+        return _lookup(params, key)
+    except KeyError:
+        return None
+
+
 def stage_key(root: Path, name: str, st: dict) -> str:
     """What DVC hashes for a stage: command, params values, dep contents."""
     params = yaml.safe_load((root / "params.yaml").read_text()) or {}
     h = hashlib.sha256()
     h.update(name.encode())
     h.update(st["cmd"].encode())
-    h.update(json.dumps({k: params.get(k) for k in st["params"]}, sort_keys=True, default=str).encode())
+    h.update(json.dumps({k: _param(params, k) for k in st["params"]}, sort_keys=True, default=str).encode())
     for d in st["deps"]:
         h.update(d.encode())
         _hash_path(h, root / d)

@@ -47,7 +47,7 @@ def project(tmp_path):
 def test_cli_has_a_subcommand_with_help_for_every_dvc_stage(capsys):
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
     for name, st in stages.items():
-        assert st["cmd"].split()[:2] == ["tiebot", name]
+        assert (st["do"] if "foreach" in st else st)["cmd"].split()[:2] == ["tiebot", name]
         assert name in STAGES
         with pytest.raises(SystemExit) as exc:
             build_parser().parse_args([name, "--help"])
@@ -106,7 +106,12 @@ def test_flow_mirrors_dvc_yaml():
     finally:
         sys.path.pop(0)
     stages = pipeline.load_stages(ROOT)
-    spec = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    assert list(stages) == list(spec)
+    # DVC's own expansion of foreach stages, names and commands.
+    listed = subprocess.run([str(BIN / "dvc"), "stage", "list", "--name-only"], cwd=ROOT, env=_env(), capture_output=True, text=True, check=True)
+    assert list(stages) == listed.stdout.split()
+    assert stages["mesh_sequence@knot-1"]["cmd"].endswith("--segment knot-1 --input data/segment --matches data/match --models models/keypoints --out data/mesh")
+    assert "data/mesh/knot/knot-0" in stages["mesh_sequence@knot-1"]["deps"]
     graph = pipeline.upstream(stages)
     assert all(dep in stages for deps in graph.values() for dep in deps)
+    assert graph["mesh_sequence@knot-1"] >= {"mesh_sequence@knot-0", "keypoints", "match"}
+    assert {f"mesh_sequence@{k}" for k in ("knot-5", "flip-0")} <= graph["real2sim_table"]

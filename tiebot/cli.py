@@ -105,6 +105,51 @@ def _keypoint_table(args: argparse.Namespace) -> dict:
                               model_dir=args.models, report_dir=args.reports)
 
 
+def _mesh_align(args: argparse.Namespace) -> dict:
+    from tiebot.stages import mesh_align
+
+    return mesh_align.run(load(args.params), args.case, template_dir=args.templates, segment_dir=args.input,
+                          demo_dir=args.truth, out_dir=args.out)
+
+
+def _add_mesh_align(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--case", required=True, help="the demonstration (a recording <input>/<case>.mcap)")
+    p.add_argument("--templates", type=Path, default=Path("data/templates"), help="folder with tie.ply")
+    p.add_argument("--input", type=Path, default=Path("data/segment"), help="folder of segmented <case>.mcap")
+    p.add_argument("--truth", type=Path, default=Path("data/demo"), help="folder of demo recordings (to report the error)")
+    p.add_argument("--out", type=Path, default=Path("data/mesh"), help="folder for <case>/align/")
+
+
+def _mesh_sequence(args: argparse.Namespace) -> dict:
+    from tiebot.stages import mesh_sequence
+
+    return mesh_sequence.run(load(args.params), args.segment, segment_dir=args.input, match_dir=args.matches,
+                             model_dir=args.models, mesh_dir=args.out)
+
+
+def _add_mesh_sequence(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--segment", required=True, help="<case>-<k>, a key of mesh_sequence.segments in params")
+    p.add_argument("--input", type=Path, default=Path("data/segment"), help="folder of segmented <case>.mcap")
+    p.add_argument("--matches", type=Path, default=Path("data/match"), help="folder of <case>.mcap with matches")
+    p.add_argument("--models", type=Path, default=Path("models/keypoints"), help="folder with initial.pt")
+    p.add_argument("--out", type=Path, default=Path("data/mesh"), help="folder of <case>/ (align/ and segments)")
+
+
+def _real2sim_table(args: argparse.Namespace) -> dict:
+    from tiebot.stages import real2sim_table
+
+    return real2sim_table.run(load(args.params), demo_dir=args.truth, segment_dir=args.input, mesh_dir=args.meshes,
+                              report_dir=args.reports, model_dir=args.models)
+
+
+def _add_real2sim_table(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--truth", type=Path, default=Path("data/demo"), help="folder of demo recordings (true meshes)")
+    p.add_argument("--input", type=Path, default=Path("data/segment"), help="folder of segmented <case>.mcap (RGB frames)")
+    p.add_argument("--meshes", type=Path, default=Path("data/mesh"), help="folder of <case>/ mesh sequences")
+    p.add_argument("--models", type=Path, default=Path("models/keypoints"), help="folder with initial.pt (real tie1 fit)")
+    p.add_argument("--reports", type=Path, default=Path("reports"), help="folder for table2/ and metrics")
+
+
 # name -> (help, argument adder, runner)
 STAGES: dict[str, tuple[str, Callable, Callable]] = {
     "template": ("tie and towel template meshes (PLY with UV) and their rendered RGB-D views", _add_template, _template),
@@ -113,6 +158,9 @@ STAGES: dict[str, tuple[str, Callable, Callable]] = {
     "match": ("frame-to-frame 2-D matches on the tie, lifted to 3-D point pairs", _add_match, _match),
     "keypoints": ("train the initial oriented-keypoint detector; keypoints in every frame", _add_keypoints, _keypoints),
     "keypoint_table": ("Table 3: iterative vs random-sample keypoint training; real tie1", _add_keypoint_inputs, _keypoint_table),
+    "mesh_align": ("the first mesh of a demonstration, fitted to its first cloud automatically", _add_mesh_align, _mesh_align),
+    "mesh_sequence": ("HFM, its ablations and CPD over one segment of a demonstration", _add_mesh_sequence, _mesh_sequence),
+    "real2sim_table": ("Table 2: per-vertex error and Gauss codes of every method; figures", _add_real2sim_table, _real2sim_table),
 }
 
 

@@ -259,6 +259,7 @@ class KeypointDataParams(_Strict):
     depth_noise: float = Field(0.001, ge=0, description="Gaussian depth noise, m")
     occlude_share: float = Field(0.5, ge=0, le=1, description="share of clouds with a hand-sized hole at a control")
     occlude_radius: float = Field(0.045, ge=0, description="radius of that hole, m")
+    side_swap: float = Field(0.5, ge=0, le=1, description="share of views with the sides swapped (the tie turned over about its midline)")
     workers: int = Field(2, ge=1, description="simulation processes")
 
 
@@ -304,6 +305,81 @@ class KeypointsConfig(_Strict):
     eval: KeypointEvalParams = KeypointEvalParams()
 
 
+class HFMConfig(_Strict):
+    """One HFM step (tiebot/real2sim/hfm.py); distances in m."""
+
+    match_radius: float = Field(0.01, gt=0, description="a match point takes the nearest mesh vertex within this")
+    max_controls: int = Field(40, ge=1, description="match-driven control vertices per frame (farthest-point spread)")
+    max_displacement: float = Field(0.15, gt=0, description="matches moving farther between frames are dropped")
+    keypoint_radius: float = Field(0.02, gt=0, description="region pulled by a key vertex (rest distance)")
+    keypoint_max_jump: float = Field(0.12, gt=0, description="detections farther than this from the last estimate are dropped")
+    keypoint_max_turn: float = Field(0.6, gt=0, description="rad: detected frames turned further from the estimate's are used for position only")
+    settle_steps: int = Field(60, ge=1, description="simulator steps while the controls are held at their targets")
+    chamfer_threshold: float = Field(0.01, gt=0, description="cloud-to-mesh Chamfer distance that triggers a retrain")
+    max_retrains: int = Field(1, ge=0, description="retrains per segment and method (each costs about 100 s on 2 cores)")
+    cloud_points: int = Field(3000, ge=100)
+
+
+class CPDConfig(_Strict):
+    """The non-rigid coherent point drift baseline (pycpd)."""
+
+    alpha: float = Field(2.0, gt=0, description="motion coherence weight (pycpd's alpha)")
+    beta: float = Field(0.1, gt=0, description="Gaussian kernel width, m (pycpd's beta)")
+    iterations: int = Field(50, ge=1)
+    points: int = Field(1500, ge=100, description="cloud points registered to")
+
+
+class AlignConfig(_Strict):
+    """Automatic initial alignment (tiebot/real2sim/align.py)."""
+
+    side: Literal["auto", "front", "back"] = Field("auto", description="side up: auto = the nearer of render.front/back_color")
+    scale: bool = Field(False, description="scale the template to the tie seen (real data); the synthetic demo's tie is the template's size")
+    settle_steps: int = Field(300, ge=1)
+
+
+class SegmentSpec(_Strict):
+    """One DVC stage of mesh_sequence: segment ``index`` of demonstration ``case``."""
+
+    case: str
+    index: int = Field(ge=0)
+    prev: str = Field(description="where it starts: 'align' for segment 0, else '<case>-<index - 1>' (a DVC dependency)")
+    hfm: dict[str, Any] = Field(default_factory=dict, description="overrides of mesh_sequence.hfm for this segment only")
+
+    @model_validator(mode="after")
+    def _check(self) -> SegmentSpec:
+        unknown = set(self.hfm) - set(HFMConfig.model_fields)
+        if unknown:
+            raise ValueError(f"unknown hfm keys {sorted(unknown)}")
+        want = "align" if self.index == 0 else f"{self.case}-{self.index - 1}"
+        if self.prev != want:
+            raise ValueError(f"prev must be {want!r} for segment {self.index} of {self.case}")
+        return self
+
+
+class MeshSequenceConfig(_Strict):
+    """Stages mesh_align, mesh_sequence and real2sim_table (docs/real2sim.md)."""
+
+    methods: tuple[str, ...] = ("ours", "no_fm", "no_kp", "no_lf", "cpd")
+    workers: int = Field(2, ge=1, description="processes running a segment's methods side by side")
+    retrain_methods: tuple[str, ...] = Field(("ours", "no_fm", "no_lf"), description="methods that retrain their detector on drift")
+    hfm: HFMConfig = HFMConfig()
+    cpd: CPDConfig = CPDConfig()
+    align: AlignConfig = AlignConfig()
+    initial_mesh: dict[str, str] = Field(default_factory=dict, description="case -> a PLY of the template's topology, or 'truth' (a synthetic demo's first mesh by UV, the paper's hand alignment): frame 0, instead of the automatic alignment")
+    segments: dict[str, SegmentSpec] = Field(default_factory=dict, description="<case>-<k> -> segment k of the case (its phase k)")
+    real: str | None = Field(None, description="the tie1 folder of the paper's data (alignment and w/o-FM fit on real clouds), or null")
+
+    @model_validator(mode="after")
+    def _check(self) -> MeshSequenceConfig:
+        known = {"ours", "no_fm", "no_kp", "no_lf", "cpd"}
+        if set(self.methods) - known:
+            raise ValueError(f"unknown methods {sorted(set(self.methods) - known)} (known: {sorted(known)})")
+        for key, spec in self.segments.items():
+            if key != f"{spec.case}-{spec.index}":
+                raise ValueError(f"segment {key!r} must be named '{spec.case}-{spec.index}'")
+        return self
+
+
 class Config(_Strict):
     """The whole params.yaml, after the selected profile was merged in."""
 
@@ -320,6 +396,7 @@ class Config(_Strict):
     segment: SegmentConfig = SegmentConfig()
     match: MatchConfig = MatchConfig()
     keypoints: KeypointsConfig = KeypointsConfig()
+    mesh_sequence: MeshSequenceConfig = MeshSequenceConfig()
     profiles: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
 

@@ -6,7 +6,7 @@ import pytest
 from tiebot.cloth.template import make_tie
 from tiebot.cloth.topology import count_self_intersections
 from tiebot.config import Config, KeypointDataParams
-from tiebot.real2sim.keypoint_data import ShapeMaker, render_clouds
+from tiebot.real2sim.keypoint_data import ShapeMaker, Shapes, render_clouds
 from tiebot.render.camera import PinholeCamera
 
 PARAMS = KeypointDataParams(shapes=2, views=2, hold_steps=20, release_steps=20, release_share=0.5, workers=1, move=0.08, lift=0.06)
@@ -48,3 +48,22 @@ def test_clouds_are_labelled(made):
     assert (clouds.colours >= 0).all() and (clouds.colours <= 1).all()
     # Points lie on the tie: within a few mm of its vertices' hull in height.
     assert clouds.points[..., 2].max() < a.positions[..., 2].max() + 0.01
+
+
+@pytest.mark.parametrize("swap", [0.0, 1.0])
+def test_swapped_sides_flip_z_with_the_colour(made, swap):
+    """A flat tie front (red) up has z down; rendered turned over (back, blue, up) z points up
+    and the midline direction x stays: the label follows the side the camera sees."""
+    cfg, tpl, start, *_ = made
+    flat = Shapes(start[None].astype(np.float32), np.full((1, 1, 3), np.nan, np.float32))
+    params = PARAMS.model_copy(update={"views": 1, "side_swap": swap, "occlude_share": 0.0})
+    clouds = render_clouds(tpl, flat, PinholeCamera.from_config(cfg.camera), params, 256, cfg.render, seed=1)
+    sign = -1.0 if swap else 1.0
+    np.testing.assert_allclose(clouds.z[0], np.tile([0.0, 0.0, -sign], (256, 1)), atol=1e-4)
+    assert np.median(clouds.x[0, :, 0]) > 0.99  # along +u either way (the pointed tips bend it)
+    np.testing.assert_allclose(clouds.poses[0, :, :3, 2], np.tile([0.0, 0.0, -sign], (5, 1)), atol=1e-4)
+    red, blue = clouds.colours[0, :, 0].mean(), clouds.colours[0, :, 2].mean()
+    assert (red > blue) == (swap == 0.0)
+    # Right-handed frames either way.
+    for pose in clouds.poses[0]:
+        np.testing.assert_allclose(np.cross(pose[:3, 2], pose[:3, 0]), pose[:3, 1], atol=1e-5)

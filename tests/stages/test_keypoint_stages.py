@@ -66,6 +66,12 @@ def test_keypoint_table_compares_iterative_rs_and_initial(stage_dirs):
     summary = pd.read_csv(root / "reports/table3/table3.csv", index_col=0)
     assert list(summary.index) == ["Iterative", "RS", "Initial"]
     assert "| Iterative |" in (root / "reports/table3/table3.md").read_text()
+    per_kp = pd.read_csv(root / "reports/table3/frames.csv")
+    assert len(per_kp) == 3 * 2 * 5 and per_kp.visible.all()  # a flat tie in full view: every keypoint seen
+    assert met["visible_only"]["Iterative"]["count"] == 10
+    # The retrained detectors are outputs too.
+    assert load_checkpoint(root / "models/table3/iterative_0002.pt")[2]["trained_near_frame"] == 1
+    assert (root / "models/table3/rs.pt").is_file()
     if cfg.keypoints.eval.real is None:
         pytest.skip("../shared/data/tiebot-web not beside the repo")
     real = pd.read_csv(root / "reports/table3/real_tie1.csv")

@@ -60,6 +60,24 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
     return Keypoints(poses, scores)
 
 
+def sample_cloud(points: np.ndarray, count: int, rng: np.random.Generator, random_start: bool = False) -> np.ndarray:
+    """Indices of ``count`` points of a cloud (N, 3): farthest-point samples, so the net sees an
+    even coverage whatever the pixel density; all points (and random repeats) when N <= count.
+
+    Training and inference sample alike; training starts the sampling at a random point
+    (``random_start``), inference at the first, so it is deterministic.
+    """
+    n = len(points)
+    if n < 16:
+        raise KeypointError(f"a cloud of {n} points is too small for keypoint detection")
+    if n <= count:
+        return np.r_[np.arange(n), rng.choice(n, count - n)] if n < count else np.arange(n)
+    import fpsample
+
+    start = int(rng.integers(n)) if random_start else 0
+    return fpsample.bucket_fps_kdline_sampling(np.asarray(points, np.float32), count, h=7, start_idx=start).astype(np.int64)
+
+
 class KeypointDetector:
     """A trained :class:`KeypointNet` and its decoding, for world-frame clouds.
 
@@ -76,17 +94,8 @@ class KeypointDetector:
         self.device, self.seed = torch.device(device), seed
 
     def sample(self, points: np.ndarray) -> np.ndarray:
-        """Indices of ``net_params.points`` points: farthest-point samples (even coverage), or all
-        points repeated when the cloud is smaller."""
-        n, m = len(points), self.net_params.points
-        if n < 16:
-            raise KeypointError(f"a cloud of {n} points is too small for keypoint detection")
-        if n <= m:
-            rng = np.random.default_rng(self.seed)
-            return np.r_[np.arange(n), rng.choice(n, m - n)] if n < m else np.arange(n)
-        import fpsample
-
-        return fpsample.bucket_fps_kdline_sampling(np.asarray(points, np.float32), m, h=7, start_idx=0).astype(np.int64)
+        """Indices of ``net_params.points`` points (:func:`sample_cloud`, first point first)."""
+        return sample_cloud(points, self.net_params.points, np.random.default_rng(self.seed))
 
     @torch.no_grad()
     def predict(self, points: np.ndarray, colours: np.ndarray | None = None) -> tuple[Keypoints, dict[str, np.ndarray]]:

@@ -24,6 +24,7 @@ from tiebot.cloth.keypoint_frames import keypoint_poses, point_labels
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
 from tiebot.config import KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
+from tiebot.perception.keypoints import sample_cloud
 from tiebot.render.camera import PinholeCamera, look_at
 
 
@@ -179,7 +180,13 @@ def jittered_camera(cam: PinholeCamera, target: np.ndarray, shift: float, tilt: 
 
 def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params: KeypointDataParams, points: int,
                   render_cfg: RenderConfig, seed: int, progress=None) -> CloudSet:
-    """Render every shape ``params.views`` times and label ``points`` points of each cloud."""
+    """Render every shape ``params.views`` times and label ``points`` points of each cloud.
+
+    A share ``params.side_swap`` of the views shows the shape with its sides swapped (the tie
+    turned over about its midline): without them, data near a mostly front-up tie teaches the
+    net that z points down, whatever the colour it sees (measured: 160° errors where the back
+    shows). Clouds are farthest-point sampled, as the detector samples them.
+    """
     from tiebot.render.rgbd import ClothMesh, Renderer  # PyBullet: only where clouds are rendered
 
     rng = np.random.default_rng(seed)
@@ -188,10 +195,15 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
     with Renderer(render_cfg, seed=seed) as renderer:
         for s, verts in enumerate(shapes.positions.astype(np.float64)):
             poses = keypoint_poses(verts, tpl.faces, tpl.uv, tpl.keypoints)
+            cloth = ClothMesh(verts, tpl.faces, tpl.uv, aspect)
+            # The same surface with the other side up: the tie turned over about its midline
+            # (its outline is symmetric in v), so front and back swap and v mirrors.
+            swapped_sides = ClothMesh(verts, tpl.faces[:, ::-1], tpl.uv * [1.0, -1.0] + [0.0, 1.0], aspect)
             clouds = []
             for _ in range(params.views):
                 view_cam = jittered_camera(cam, verts.mean(axis=0), params.camera_shift, params.camera_tilt, rng)
-                view = renderer.render(view_cam, [ClothMesh(verts, tpl.faces, tpl.uv, aspect)])
+                swapped = bool(rng.random() < params.side_swap)
+                view = renderer.render(view_cam, [swapped_sides if swapped else cloth])
                 depth = view.depth + rng.normal(0.0, params.depth_noise, view.depth.shape).astype(np.float32)
                 pts, rc = view_cam.backproject(depth, view.cloth_mask)
                 col = view.color[rc[:, 0], rc[:, 1]].astype(np.float32) / 255.0
@@ -202,17 +214,20 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                     keep = np.linalg.norm(pts[:, :2] - c[:2], axis=1) > params.occlude_radius
                     if keep.sum() >= points // 4:
                         pts, col = pts[keep], col[keep]
-                if len(pts) == 0:
+                if len(pts) < 16:
                     continue
-                pick = rng.choice(len(pts), points, replace=len(pts) < points)
-                clouds.append((pts[pick], col[pick]))
+                pick = sample_cloud(pts, points, rng, random_start=True)
+                clouds.append((pts[pick], col[pick], swapped))
             if clouds:
                 # One labelling per shape: geodesics, the closest-point scene and the axes once.
                 pts = np.concatenate([c[0] for c in clouds])
-                labels = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma)
-                for i, (p, col) in enumerate(clouds):
+                prob, z, x = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma)
+                for i, (p, col, swapped) in enumerate(clouds):
                     rows = slice(i * points, (i + 1) * points)
-                    for k, v in zip(out, (p, col, *(lab[rows] for lab in labels), poses)):
+                    # The turned-over material: z (front to back) and y flip, x (along u) stays.
+                    sign = -1.0 if swapped else 1.0
+                    view_poses = poses * ([1.0, sign, sign, 1.0] if swapped else 1.0)
+                    for k, v in zip(out, (p, col, prob[rows], sign * z[rows], x[rows], view_poses)):
                         out[k].append(np.asarray(v, np.float32))
             if progress is not None:
                 progress.update(1)

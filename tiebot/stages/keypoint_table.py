@@ -16,7 +16,8 @@ self-occlusion, segmentation errors included) with the demo's true mesh as the a
 Both are also run on the real tie1 clouds (``keypoints.eval.real``), against the keypoints
 of the authors' meshes (:mod:`tiebot.eval.real_keypoints`).
 
-Writes ``<reports>/table3/`` (``table3.md``, ``table3.csv``, ``frames.csv``, ``table3.png``,
+Writes the retrained detectors to ``<models>/table3/`` (``iterative_<frame>.pt``, ``rs.pt``),
+``<reports>/table3/`` (``table3.md``, ``table3.csv``, ``frames.csv``, ``table3.png``,
 ``real_tie1.csv``, ``real_tie1.png``) and ``<reports>/metrics/keypoint_table.json``.
 """
 
@@ -34,7 +35,7 @@ from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
 from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import RecordingError, read_recording
-from tiebot.nets.keypoint_train import load_checkpoint
+from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
@@ -50,12 +51,22 @@ def test_frames(n_frames: int, count: int) -> list[int]:
     return sorted({int(round(t)) for t in np.linspace(0, n_frames - 1, count + 1)[1:]})
 
 
-def _errors(detector: KeypointDetector, cloud, true: np.ndarray) -> tuple[dict[str, float], np.ndarray]:
+VISIBLE_WITHIN = 0.01  # m: a true keypoint this close to a cloud point is in view (not under a hand or a layer)
+
+
+def _errors(detector: KeypointDetector, cloud, true: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
     kp, _ = detector.predict(*cloud)
-    return {k: float(v.mean()) for k, v in pose_errors(kp.poses, true).items()}, kp.poses
+    return pose_errors(kp.poses, true), kp.poses
 
 
-def table_markdown(summary: pd.DataFrame, case: str, frames: list[int]) -> str:
+def visible_keypoints(points: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """(K,) whether each true keypoint (K, 4, 4) lies within ``VISIBLE_WITHIN`` of the cloud."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points).query(true[:, :3, 3])[0] < VISIBLE_WITHIN
+
+
+def table_markdown(summary: pd.DataFrame, case: str, frames: list[int], visible: pd.DataFrame | None = None) -> str:
     lines = [
         "# Table 3: oriented keypoint detection, iterative vs random-sample training",
         "",
@@ -68,6 +79,13 @@ def table_markdown(summary: pd.DataFrame, case: str, frames: list[int]) -> str:
     for name, r in summary.iterrows():
         p = PAPER.get(name, ("–", "–", "–"))
         lines.append(f"| {name} | {r.position:.4f} | {r.z:.2f} | {r.x:.2f} | {p[0]} | {p[1]} | {p[2]} |")
+    if visible is not None:
+        lines += ["", f"Keypoints in view only ({int(visible['count'].iloc[0])} of {5 * len(frames)}: the true keypoint within "
+                  f"{100 * VISIBLE_WITHIN:.0f} cm of a cloud point; the others are under a hand or another layer). A breakdown, "
+                  "not the target: the target is on all keypoints.", "",
+                  "| method | position error (m) | z-axis error (°) | x-axis error (°) |", "|---|---|---|---|"]
+        for name, r in visible.iterrows():
+            lines.append(f"| {name} | {r.position:.4f} | {r.z:.2f} | {r.x:.2f} |")
     lines += [
         "",
         "The paper's units are its simulator's (its real tie1 data measures 0.2469 m per unit, so its",
@@ -116,9 +134,12 @@ def run(
     truths = {t: true_keypoint_poses(truth_tpl, truth.frames[t].mesh_gt[0], kp_uv) for t in frames}
     rows, poses, retrains = [], {}, []
 
+    seen = {t: visible_keypoints(clouds[t][0], truths[t]) for t in frames}
+
     def score(method: str, detector: KeypointDetector, t: int) -> None:
         err, poses[method, t] = _errors(detector, clouds[t], truths[t])
-        rows.append({"method": method, "frame": t, **err})
+        for k in range(len(seen[t])):
+            rows.append({"method": method, "frame": t, "keypoint": k, "visible": bool(seen[t][k]), **{n: float(e[k]) for n, e in err.items()}})
 
     with KeypointTrainer(cfg, tpl, recording_camera(truth)) as trainer:
         initial = trainer.detector(net)
@@ -127,9 +148,12 @@ def run(
             # Trained near frame t-1's shape, then tested on frame t: never on its own test shape.
             current, rep = trainer.train_near(true_shape(truth_tpl, truth, t - 1, tpl), seed=cfg.seed + 1 + i, net=current)
             retrains.append(rep.summary() | {"frame": t})
+            save_checkpoint(model_dir / "table3" / f"iterative_{t:04d}.pt", current, cfg.keypoints.net,
+                            {"method": "Iterative", "trained_near_frame": t - 1, "case": ev.case, **rep.summary()})
             score("Iterative", trainer.detector(current), t)
         steps = sum(r["steps"] for r in retrains)
         rs_net, rs_rep = trainer.train_random(true_shape(truth_tpl, truth, 0, tpl), seed=cfg.seed + 100, steps=steps, net=net)
+        save_checkpoint(model_dir / "table3" / "rs.pt", rs_net, cfg.keypoints.net, {"method": "RS", "case": ev.case, **rs_rep.summary()})
         rs = trainer.detector(rs_net)
         for t in frames:
             score("RS", rs, t)
@@ -139,13 +163,16 @@ def run(
             from tiebot.eval.real_keypoints import evaluate_tie1
 
             real = evaluate_tie1(cfg, Path(ev.real), {"Initial": initial, "RS": rs, "Iterative (last)": trainer.detector(current)})
-    per_frame = pd.DataFrame(rows)
+    per_keypoint = pd.DataFrame(rows)
+    per_frame = per_keypoint.groupby(["method", "frame"], as_index=False)[["position", "z", "x"]].mean()
     order = ["Iterative", "RS", "Initial"]
-    summary = per_frame.groupby("method")[["position", "z", "x"]].mean().loc[order]
+    summary = per_keypoint.groupby("method")[["position", "z", "x"]].mean().loc[order]
+    vis = per_keypoint[per_keypoint.visible]
+    visible = vis.groupby("method")[["position", "z", "x"]].mean().loc[order].assign(count=vis.groupby("method").size().loc[order])
     out = report_dir / "table3"
-    write_text(out / "frames.csv", per_frame.to_csv(index=False, float_format="%.6g"))
+    write_text(out / "frames.csv", per_keypoint.to_csv(index=False, float_format="%.6g"))
     write_text(out / "table3.csv", summary.to_csv(float_format="%.6g"))
-    write_text(out / "table3.md", table_markdown(summary, ev.case, frames))
+    write_text(out / "table3.md", table_markdown(summary, ev.case, frames, visible))
     tiles = []
     for t in frames:
         f = seg.frames[t]
@@ -161,6 +188,7 @@ def run(
         "case": ev.case,
         "frames": frames,
         **{m: {k: round(float(summary.loc[m, k]), 4) for k in ("position", "z", "x")} for m in order},
+        "visible_only": {m: {k: round(float(visible.loc[m, k]), 4) for k in ("position", "z", "x", "count")} for m in order},
         "retrains": retrains,
         "retrain_s_median": round(float(np.median([r["total_s"] for r in retrains])), 2),
         "rs_training": rs_rep.summary(),

@@ -1,0 +1,80 @@
+"""HFM steps in the simulator: pulled by matches, by keypoints, and the backtrack-and-retrain trigger."""
+
+import numpy as np
+import pytest
+
+from tiebot.cloth.keypoint_frames import keypoint_poses
+from tiebot.cloth.template import make_tie
+from tiebot.config import Config
+from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, chamfer, estimate, match_controls, surface_samples
+
+
+@pytest.fixture(scope="module")
+def world():
+    cfg = Config()
+    tpl = make_tie(cfg.template.tie)
+    from tiebot.cloth.sim import ClothSim
+
+    sim = ClothSim(tpl, cfg.tie_material, cfg.sim)
+    rest = tpl.vertices + [0.0, 0.0, cfg.sim.particle_radius]
+    return cfg, tpl, sim, rest
+
+
+def cloud_of(tpl, positions, n=3000, seed=0):
+    face, bary = surface_samples(tpl, n, seed)
+    return np.einsum("nk,nkd->nd", bary, positions[tpl.faces[face]])
+
+
+def test_matches_become_controls_with_their_displacement(world):
+    _, tpl, _, rest = world
+    p0 = rest[tpl.midline[10:20]] + [0.001, 0.0, 0.0]
+    m = np.c_[np.zeros((10, 4)), p0, p0 + [0.02, 0.0, 0.0]]
+    verts, targets = match_controls(rest, m, HFMParams())
+    np.testing.assert_array_equal(np.sort(verts), np.sort(tpl.midline[10:20]))
+    np.testing.assert_allclose(targets - rest[verts], np.tile([0.02, 0.0, 0.0], (10, 1)), atol=1e-9)
+    # Far from the mesh, or beyond the largest displacement: left out.
+    far = np.c_[np.zeros((1, 4)), [[0, 0.5, 0]], [[0.02, 0.5, 0]]]
+    assert len(match_controls(rest, far, HFMParams())[0]) == 0
+
+
+def test_chamfer_of_a_shifted_tie(world):
+    _, tpl, _, rest = world
+    s = surface_samples(tpl, 4000)
+    on, _ = chamfer(cloud_of(tpl, rest, seed=1), rest, tpl.faces, s)
+    off, _ = chamfer(cloud_of(tpl, rest + [0.0, 0.2, 0.0], seed=1), rest, tpl.faces, s)
+    assert on < 0.004 and off > 0.05
+
+
+def test_a_drift_backtracks_retrains_and_redoes_the_frame(world):
+    """The tie slides 4 cm; the detector first sees nothing new (keypoints where the mesh is),
+    so the fit stays behind and its Chamfer distance exceeds the threshold: HFM retrains near
+    the previous estimate (once, the budget) and redoes the frame with the new detections."""
+    _, tpl, sim, rest = world
+    moved = rest + [0.0, 0.04, 0.0]
+    frames = [FrameInput(1, cloud_of(tpl, moved), np.zeros((3000, 3)), None), FrameInput(2, cloud_of(tpl, moved, seed=3), np.zeros((3000, 3)), None)]
+    state = {"trained": False, "retrained_near": []}
+
+    def detect(points, colours):
+        return keypoint_poses(moved if state["trained"] else rest, tpl.faces, tpl.uv, tpl.keypoints)
+
+    def retrain(mesh):
+        state["trained"] = True
+        state["retrained_near"].append(mesh.copy())
+
+    params = HFMParams(settle_steps=40, chamfer_threshold=0.01, max_retrains=1, keypoint_max_jump=0.1)
+    out = list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], params, detect=detect, retrain=retrain))
+    assert len(state["retrained_near"]) == 1
+    np.testing.assert_allclose(state["retrained_near"][0], rest)  # backtracked to Y_{t-1}
+    assert out[0].retrained and not out[1].retrained
+    assert out[0].chamfer < 0.01 and out[0].flag == ""
+    assert np.linalg.norm(out[0].positions[tpl.keypoints] - moved[tpl.keypoints], axis=1).max() < 0.01
+    assert out[0].intersections == 0
+
+
+def test_without_a_retrain_budget_the_drift_is_flagged(world):
+    _, tpl, sim, rest = world
+    moved = rest + [0.0, 0.04, 0.0]
+    frames = [FrameInput(1, cloud_of(tpl, moved), np.zeros((3000, 3)), None)]
+    detect = lambda p, c: keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)  # noqa: E731
+    out = list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], HFMParams(settle_steps=20, max_retrains=0), detect=detect, retrain=lambda m: None))
+    assert not out[0].retrained and "above the threshold" in out[0].flag

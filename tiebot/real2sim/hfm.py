@@ -1,0 +1,245 @@
+"""Hierarchical Feature Matching (TieBot Sec. 3.1): a mesh driven through the simulator so
+that it follows the demonstration frame by frame.
+
+For frame t, from the estimate Y_{t-1}:
+
+* **local matches** (``use_matches``): each match point of frame t-1 takes its nearest mesh
+  vertex of Y_{t-1} (within ``match_radius``); that vertex is pinned and moved by the match's
+  displacement. Vertices with several matches take their median displacement; at most
+  ``max_controls`` of them, spread by farthest-point sampling;
+* **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
+  reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
+  the detected one; detections farther than ``keypoint_max_jump`` from Y_{t-1} are dropped,
+  and frames turned by more than ``keypoint_max_turn`` are used for position only;
+* the simulator moves every pinned region to its target together, settles while they are
+  held, and lets go: Y_t. Non-penetration keeps it intersection-free;
+* Chamfer distance of the cloud X_t to Y_t above ``chamfer_threshold``: back to Y_{t-1},
+  retrain the detector on shapes near it (warm start), detect again and redo frame t.
+
+The ablations of the paper's Table 2 are the same loop with switches (:data:`METHODS`);
+the CPD baseline (:func:`cpd_step`) moves the vertices straight to a non-rigid registration.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tiebot.cloth.keypoint_frames import keypoint_poses
+from tiebot.cloth.sim import ClothSim, Pose
+from tiebot.cloth.template import ClothTemplate
+from tiebot.cloth.topology import count_self_intersections
+from tiebot.config import HFMConfig as HFMParams
+
+
+@dataclass(frozen=True)
+class Switches:
+    """Which parts of HFM drive the mesh."""
+
+    use_matches: bool = True
+    use_keypoints: bool = True
+    use_frames: bool = True
+
+
+METHODS: dict[str, Switches] = {
+    "ours": Switches(),
+    "no_fm": Switches(use_matches=False),  # keypoints and local frames only
+    "no_kp": Switches(use_keypoints=False, use_frames=False),  # local matches only
+    "no_lf": Switches(use_frames=False),  # local matches and keypoint positions
+}
+
+
+@dataclass
+class StepResult:
+    """One fitted frame. ``flag`` says why a frame could not be fitted as asked ('' if it was)."""
+
+    index: int
+    positions: np.ndarray
+    chamfer: float
+    chamfer_mesh_to_cloud: float
+    intersections: int
+    controls: int
+    keypoints_used: int
+    retrained: bool = False
+    seconds: float = 0.0
+    flag: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def surface_samples(tpl: ClothTemplate, count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed points on the template's faces: face indices (count,) and barycentric weights (count, 3),
+    by area, so a mesh's Chamfer distance does not depend on its vertex density."""
+    rng = np.random.default_rng(seed)
+    area = tpl.triangle_areas()
+    face = rng.choice(len(area), count, p=area / area.sum())
+    return face, rng.dirichlet(np.ones(3), count)
+
+
+def chamfer(cloud: np.ndarray, positions: np.ndarray, faces: np.ndarray, samples) -> tuple[float, float]:
+    """Mean distance (m) of the cloud's points to the mesh surface samples, and of the samples to
+    the cloud. The first is the fit (what the camera sees must be on the mesh); the second
+    also counts hidden parts of the mesh."""
+    face, bary = samples
+    pts = np.einsum("nk,nkd->nd", bary, positions[faces[face]])
+    d_cloud = cKDTree(pts).query(cloud)[0]
+    d_mesh = cKDTree(cloud).query(pts)[0]
+    return float(d_cloud.mean()), float(d_mesh.mean())
+
+
+def match_controls(mesh: np.ndarray, matches: np.ndarray, params: HFMParams, exclude: np.ndarray = ()) -> tuple[np.ndarray, np.ndarray]:
+    """Control vertices (C,) and their targets (C, 3) from the matches (M, 10) of frame t.
+
+    Match rows are ``u0 v0 u1 v1 x0 y0 z0 x1 y1 z1`` (see :class:`tiebot.io.recording.Frame`).
+    """
+    if matches is None or len(matches) == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    p0, p1 = matches[:, 4:7].astype(np.float64), matches[:, 7:10].astype(np.float64)
+    disp = p1 - p0
+    ok = np.isfinite(disp).all(axis=1) & (np.linalg.norm(disp, axis=1) < params.max_displacement)
+    dist, vert = cKDTree(mesh).query(p0[ok])
+    vert, disp = vert[dist < params.match_radius], disp[ok][dist < params.match_radius]
+    if len(vert) == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    order = np.argsort(vert, kind="stable")
+    vert, disp = vert[order], disp[order]
+    uniq, start = np.unique(vert, return_index=True)
+    med = np.stack([np.median(d, axis=0) for d in np.split(disp, start[1:])])
+    keep = ~np.isin(uniq, np.asarray(exclude, np.int64))
+    uniq, med = uniq[keep], med[keep]
+    if len(uniq) > params.max_controls:
+        import fpsample
+
+        pick = fpsample.bucket_fps_kdline_sampling(mesh[uniq].astype(np.float32), params.max_controls, h=5, start_idx=0)
+        pick = np.sort(np.asarray(pick, np.int64))
+        uniq, med = uniq[pick], med[pick]
+    return uniq, mesh[uniq] + med
+
+
+def keypoint_goals(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, params: HFMParams, use_frames: bool):
+    """Regions (list of vertex arrays), their turn centres (key vertices) and goals, for the
+    detected keypoint ``poses`` (K, 4, 4); detections too far from the mesh are left out."""
+    current = keypoint_poses(mesh, tpl.faces, tpl.uv, tpl.keypoints)
+    regions, centres, goals = [], [], []
+    for k, kv in enumerate(tpl.keypoints):
+        target = poses[k, :3, 3]
+        if not np.isfinite(poses[k]).all() or np.linalg.norm(target - mesh[kv]) > params.keypoint_max_jump:
+            continue
+        rot = None
+        if use_frames:
+            delta = Rotation.from_matrix(poses[k, :3, :3] @ current[k, :3, :3].T)
+            # A frame turned further than a frame's motion can turn cloth is a misdetection
+            # (a flipped normal would fold the region through its neighbours): position only.
+            rot = delta.as_rotvec() if delta.magnitude() <= params.keypoint_max_turn else None
+        regions.append(tpl.grasp_region(int(kv), params.keypoint_radius))
+        centres.append(mesh[kv].copy())
+        goals.append(Pose(target, rot))
+    return regions, centres, goals
+
+
+def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: np.ndarray | None,
+             keypoints: np.ndarray | None, switches: Switches, params: HFMParams) -> tuple[np.ndarray, int, int]:
+    """One frame: from ``previous`` (V, 3), pull the controls and key regions to their targets,
+    settle while held, let go. Returns Y_t, the number of match controls and of keypoints used."""
+    sim.set_positions(previous)
+    sim.steps = 0  # each frame a function of its start alone: a resumed run repeats it exactly
+    regions, centres, goals = ([], [], [])
+    if switches.use_keypoints and keypoints is not None:
+        regions, centres, goals = keypoint_goals(previous, tpl, keypoints, params, switches.use_frames)
+    held = np.concatenate(regions) if regions else np.zeros(0, np.int64)
+    verts, targets = (np.zeros(0, np.int64), np.zeros((0, 3)))
+    if switches.use_matches and matches is not None:
+        verts, targets = match_controls(previous, matches, params, exclude=held)
+    grasps, poses = [], []
+    for region, c, g in zip(regions, centres, goals):
+        grasps.append(sim.grasp(region, centre=c))
+        poses.append(g)
+    for v, t in zip(verts, targets):
+        grasps.append(sim.grasp([int(v)]))
+        poses.append(Pose([t[0], t[1], max(t[2], sim.cfg.particle_radius)]))  # never into the table
+    if grasps:
+        sim.move(grasps, poses)
+    sim.settle(max_steps=params.settle_steps)
+    out = sim.positions[0]
+    for g in grasps:
+        sim.release(g)
+    return out, len(verts), len(regions)
+
+
+def cpd_step(cloud: np.ndarray, previous: np.ndarray, alpha: float, beta: float, iterations: int, seed: int,
+             points: int) -> np.ndarray:
+    """The CPD baseline: non-rigid coherent point drift (pycpd) of the mesh vertices onto the
+    cloud, the vertices moved straight to the registered positions (as in the paper)."""
+    from pycpd import DeformableRegistration
+
+    rng = np.random.default_rng(seed)
+    x = cloud[rng.choice(len(cloud), min(points, len(cloud)), replace=False)]
+    reg = DeformableRegistration(X=x, Y=np.asarray(previous, np.float64), alpha=alpha, beta=beta, max_iterations=iterations)
+    ty, _ = reg.register()
+    return np.asarray(ty, np.float64)
+
+
+def measure(tpl: ClothTemplate, index: int, positions: np.ndarray, cloud: np.ndarray, samples, t0: float, **kw) -> StepResult:
+    """A :class:`StepResult` with the frame's Chamfer distances and self-intersection count."""
+    c, m = chamfer(cloud, positions, tpl.faces, samples)
+    return StepResult(index, positions, c, m, count_self_intersections(positions, tpl.faces), seconds=time.perf_counter() - t0, **kw)
+
+
+@dataclass
+class FrameInput:
+    """What HFM sees of frame t: the segmented cloud (N, 3) m and colours (N, 3) in [0, 1], and
+    the matches (M, 10) from frame t-1 to t (None for frame 0 or where there are none)."""
+
+    index: int
+    points: np.ndarray
+    colours: np.ndarray
+    matches: np.ndarray | None
+
+
+def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switches: Switches, params: HFMParams,
+             detect=None, retrain=None, samples=None, retrains_done: int = 0):
+    """Fit the mesh to each of ``frames`` (:class:`FrameInput`) in turn, from ``start`` (V, 3),
+    the estimate of the frame before the first. Yields a :class:`StepResult` per frame.
+
+    Args:
+        detect: ``f(points, colours) -> (5, 4, 4) poses or None``, the current keypoint detector.
+        retrain: ``f(mesh)``: retrain the detector near ``mesh`` (V, 3) (warm start); the next
+            ``detect`` uses it. ``None``: never retrain.
+        retrains_done: retrains already spent (a resumed run keeps its budget).
+    """
+    samples = samples if samples is not None else surface_samples(tpl, 4000)
+    prev = np.asarray(start, np.float64)
+    retrains = retrains_done
+    uses_kp = switches.use_keypoints and detect is not None
+    for f in frames:
+        t0 = time.perf_counter()
+        cloud = np.asarray(f.points, np.float64)
+        flags = []
+
+        def fit():
+            kp = detect(cloud, f.colours) if uses_kp else None
+            if uses_kp and kp is None:
+                flags.append("no keypoints detected")
+            y, nc, nk = hfm_step(sim, tpl, prev, f.matches, kp, switches, params)
+            return y, nc, nk
+
+        y, nc, nk = fit()
+        c, _ = chamfer(cloud, y, tpl.faces, samples)
+        redone = False
+        if c > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
+            retrain(prev)  # backtrack to Y_{t-1}: shapes near it, warm-started detector
+            retrains += 1
+            redone = True
+            y, nc, nk = fit()
+        res = measure(tpl, f.index, y, cloud, samples, t0, controls=nc, keypoints_used=nk, retrained=redone)
+        if res.chamfer > params.chamfer_threshold:
+            flags.append(f"Chamfer {res.chamfer:.4f} m above the threshold {params.chamfer_threshold} m")
+        if nc == 0 and nk == 0:
+            flags.append("nothing to pull the mesh by (no matches, no keypoints)")
+        res.flag = "; ".join(flags)
+        res.extra["retrains"] = retrains
+        yield res
+        prev = res.positions
