@@ -76,19 +76,25 @@ class _Detector:
     """A method's current detector, retrained near its own estimates (warm start)."""
 
     def __init__(self, cfg: Config, net, trainer_factory, seed: int, out: Path):
-        self.cfg, self.net, self.trainer_factory, self.seed, self.out = cfg, net, trainer_factory, seed, out
+        self.cfg, self.trainer_factory, self.seed, self.out = cfg, trainer_factory, seed, out
+        self.detector = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
         self.events: list[dict] = []
+
+    @property
+    def net(self):
+        return self.detector.net
 
     def detect(self, points, colours):
         try:
-            kp, _ = KeypointDetector(self.net, self.cfg.keypoints.net, self.cfg.keypoints.decode, seed=self.cfg.seed).predict(points, colours)
+            kp, _ = self.detector.predict(points, colours)
         except KeypointError:
             return None
         return kp.poses
 
     def retrain(self, mesh: np.ndarray) -> None:
         trainer = self.trainer_factory()
-        self.net, rep = trainer.train_near(mesh, seed=self.seed + len(self.events), net=self.net)
+        net, rep = trainer.train_near(mesh, seed=self.seed + len(self.events), net=self.net)
+        self.detector.net = net.eval()
         self.events.append(rep.summary())
         save_checkpoint(self.out / "detector.pt", self.net, self.cfg.keypoints.net, {"retrains": self.events})
 
