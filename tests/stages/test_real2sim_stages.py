@@ -47,7 +47,7 @@ def run_all(tmp_path_factory):
     keypoints.run(cfg, root / "templates", root / "demo", root / "segment", root / "models", root / "keypoints", root / "reports")
     info = mesh_align.run(cfg, "knot", root / "templates", root / "segment", root / "demo", root / "mesh")
     seg = [mesh_sequence.run(cfg, key, root / "segment", root / "match", root / "models", root / "mesh") for key in ("knot-0", "knot-1")]
-    table = real2sim_table.run(cfg, root / "demo", root / "segment", root / "mesh", root / "reports")
+    table = real2sim_table.run(cfg, root / "demo", root / "segment", root / "mesh", root / "reports", root / "models")
     return root, cfg, info, seg, table
 
 
