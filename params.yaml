@@ -178,7 +178,7 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
   workers: 2            # a segment's methods run side by side (one per core)
   retrain_methods: [ours, no_fm, no_lf]
   hfm:
-    match_radius: 0.01
+    match_radius: 0.025   # m; 1 cm lost the matches of a part the estimate lags behind (knot-2: 0.0740 -> 0.0704 m, Gauss code 67 -> 100 %)
     max_controls: 40
     max_displacement: 0.15
     keypoint_radius: 0.02

@@ -6,6 +6,8 @@ import pytest
 from tiebot.cloth.keypoint_frames import keypoint_poses
 from tiebot.cloth.template import make_tie
 from tiebot.config import Config
+from dataclasses import replace
+
 from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, chamfer, estimate, match_controls, surface_samples
 
 
@@ -78,3 +80,22 @@ def test_without_a_retrain_budget_the_drift_is_flagged(world):
     detect = lambda p, c: keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)  # noqa: E731
     out = list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], HFMParams(settle_steps=20, max_retrains=0), detect=detect, retrain=lambda m: None))
     assert not out[0].retrained and "above the threshold" in out[0].flag
+
+
+def test_a_keypoint_pulled_through_held_cloth_is_dropped(world):
+    """A misdetected keypoint 6 cm along the tie, onto cloth that the matches hold in place:
+    pinned regions are kinematic, so the pull overlaps the two layers (tens of intersecting
+    triangles). The guard redoes the frame without that keypoint (the other four still pull)
+    and keeps it intersection-free."""
+    _, tpl, sim, rest = world
+    poses = keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
+    poses[2, 0, 3] += 0.06
+    near = np.nonzero(np.linalg.norm(rest[:, :2] - poses[2, :2, 3], axis=1) < 0.04)[0]
+    frame = FrameInput(1, cloud_of(tpl, rest), np.zeros((3000, 3)), np.c_[np.zeros((len(near), 4)), rest[near], rest[near]])
+    params = HFMParams(settle_steps=40, keypoint_max_jump=0.2)
+    detect = lambda p, c: poses  # noqa: E731
+    unguarded = list(estimate(sim, tpl, [frame], rest, replace(METHODS["no_lf"], keep_topology=False), params, detect=detect))[0]
+    assert unguarded.intersections > 10 and unguarded.keypoints_used == 5
+    guarded = list(estimate(sim, tpl, [frame], rest, METHODS["no_lf"], params, detect=detect))[0]
+    assert guarded.intersections == 0 and guarded.keypoints_used == 4 and guarded.controls == len(near)
+    assert guarded.extra["guard"] == "keypoints 2 dropped"

@@ -103,3 +103,17 @@ def test_changed_inputs_restart_the_segment(tmp_path):
     cfg, tpl, frames, start = make_inputs()
     run_method(cfg, "flip-0", "no_kp", tpl, frames, start + [0.0, 0.0, 0.001], None, out, None, "other inputs")
     assert not (out / "marker").exists()  # the old segment's files were cleared, not mixed in
+
+
+def test_changed_code_restarts_the_segment(tmp_path, monkeypatch):
+    """Outputs persist across DVC runs: frames made by older code must not be resumed."""
+    from tiebot.stages import mesh_sequence
+
+    out = tmp_path / "seg"
+    _run(out, "no_kp")
+    (out / "marker").write_text("old")
+    _run(out, "no_kp")
+    assert (out / "marker").exists()  # same code and inputs: the finished segment is kept
+    monkeypatch.setattr(mesh_sequence, "code_digest", lambda: "other code")
+    _run(out, "no_kp")
+    assert not (out / "marker").exists()

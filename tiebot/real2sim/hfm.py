@@ -12,7 +12,11 @@ For frame t, from the estimate Y_{t-1}:
   the detected one; detections farther than ``keypoint_max_jump`` from Y_{t-1} are dropped,
   and frames turned by more than ``keypoint_max_turn`` are used for position only;
 * the simulator moves every pinned region to its target together, settles while they are
-  held, and lets go: Y_t. Non-penetration keeps it intersection-free;
+  held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
+  regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
+  So (``keep_topology``) a fit that adds self-intersections is redone without the keypoints
+  whose regions touch them, then also without keypoint frames, then without keypoints, and
+  the first that adds none is kept;
 * Chamfer distance of the cloud X_t to Y_t above ``chamfer_threshold``: back to Y_{t-1},
   retrain the detector on shapes near it (warm start), detect again and redo frame t.
 
@@ -32,7 +36,7 @@ from scipy.spatial.transform import Rotation
 from tiebot.cloth.keypoint_frames import keypoint_poses
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
-from tiebot.cloth.topology import count_self_intersections
+from tiebot.cloth.topology import count_self_intersections, self_intersections
 from tiebot.config import HFMConfig as HFMParams
 
 
@@ -43,6 +47,7 @@ class Switches:
     use_matches: bool = True
     use_keypoints: bool = True
     use_frames: bool = True
+    keep_topology: bool = True  # redo a keypoint-driven fit that adds self-intersections (see _guard)
 
 
 METHODS: dict[str, Switches] = {
@@ -169,6 +174,45 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     return out, len(verts), len(regions)
 
 
+def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, guarded: list):
+    """The fit ``first`` if it adds no self-intersection to ``prev``; else the first fit that
+    adds none of: without the keypoints whose regions touch the new intersections, then also
+    without keypoint frames, then without keypoints (else the one with the fewest).
+
+    Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
+    from pulling its region through a layer; dropping only the keypoints at the intersections
+    keeps the others' pull."""
+    base = count_self_intersections(prev, tpl.faces)
+    pairs = self_intersections(first[0], tpl.faces)
+    best, best_n = first, len(pairs)
+    if best_n <= base:
+        guarded.append("")
+        return first
+    touched = first[0][np.unique(tpl.faces[pairs.ravel()])]
+    near = cKDTree(touched)
+    kept = np.array(kp, np.float64, copy=True)
+    dropped = [k for k, kv in enumerate(tpl.keypoints)
+               if np.isfinite(kept[k]).all() and np.isfinite(near.query(first[0][tpl.grasp_region(int(kv), params.keypoint_radius)],
+                                                                         distance_upper_bound=params.keypoint_radius)[0]).any()]
+    kept[dropped] = np.nan
+    fallbacks = [(f"keypoints {','.join(map(str, dropped))} dropped", switches, kept)] if dropped else []
+    if switches.use_frames:
+        fallbacks.append(("frames dropped" + (f", keypoints {','.join(map(str, dropped))} too" if dropped else ""),
+                          Switches(switches.use_matches, True, False), kept))
+    if switches.use_matches:
+        fallbacks.append(("keypoints dropped", Switches(True, False, False), None))
+    note = "kept"
+    for name, sw, poses in fallbacks:
+        cand = hfm_step(sim, tpl, prev, matches, poses, sw, params)
+        n = count_self_intersections(cand[0], tpl.faces)
+        if n < best_n:
+            best, best_n, note = cand, n, name
+        if n <= base:
+            break
+    guarded.append(note)
+    return best
+
+
 def cpd_step(cloud: np.ndarray, previous: np.ndarray, alpha: float, beta: float, iterations: int, seed: int,
              points: int) -> np.ndarray:
     """The CPD baseline: non-rigid coherent point drift (pycpd) of the mesh vertices onto the
@@ -217,13 +261,15 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
     for f in frames:
         t0 = time.perf_counter()
         cloud = np.asarray(f.points, np.float64)
-        flags = []
+        flags, guarded = [], []
 
         def fit():
             kp = detect(cloud, f.colours) if uses_kp else None
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             y, nc, nk = hfm_step(sim, tpl, prev, f.matches, kp, switches, params)
+            if switches.keep_topology and kp is not None and nk > 0:
+                y, nc, nk = _guard(sim, tpl, prev, f.matches, kp, switches, params, (y, nc, nk), guarded)
             return y, nc, nk
 
         y, nc, nk = fit()
@@ -241,5 +287,6 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             flags.append("nothing to pull the mesh by (no matches, no keypoints)")
         res.flag = "; ".join(flags)
         res.extra["retrains"] = retrains
+        res.extra["guard"] = guarded[-1] if guarded else ""
         yield res
         prev = res.positions

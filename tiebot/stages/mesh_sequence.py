@@ -11,7 +11,7 @@ For each method of ``mesh_sequence.methods`` (``ours``, ``no_fm``, ``no_kp``, ``
 :data:`tiebot.real2sim.hfm.METHODS`; ``cpd``: the baseline) writes
 ``<out>/<case>/<case>-<k>/<method>/``: ``frame_<t>.ply`` per frame, ``last.ply``,
 ``frames.csv`` (Chamfer distances, self-intersections, controls, keypoints used, retrains,
-seconds, flag), ``detector.pt`` (the method's detector after this segment, keypoint methods)
+what the topology guard dropped, seconds, flag), ``detector.pt`` (the method's detector after this segment, keypoint methods)
 and ``progress.json``. A killed run resumes from its last finished frame: the progress file
 records the frames done and a hash of everything they depend on. ``ours`` also goes to
 ``ours.mcap`` (topic ``/tie/mesh``).
@@ -63,6 +63,25 @@ def _digest(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def code_digest() -> str:
+    """A hash of the source of the modules a fitted frame depends on (HFM, the simulator, the
+    keypoint detector and its retraining, this stage): a resumed run must not keep frames that
+    older code made (DVC reruns the stage after a code change, but the outputs persist)."""
+    import inspect
+    import sys
+
+    from tiebot.cloth import keypoint_frames, sim, template, topology
+    from tiebot.nets import keypoint_train, pointnet2
+    from tiebot.perception import keypoints
+    from tiebot.real2sim import hfm, keypoint_data, keypoint_retrain
+
+    mods = (hfm, sim, template, topology, keypoint_frames, keypoints, keypoint_retrain, keypoint_data, pointnet2, keypoint_train)
+    h = hashlib.sha256()
+    for m in (*mods, sys.modules[__name__]):
+        h.update(Path(inspect.getfile(m)).read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _load_mesh(path: Path, tpl: ClothTemplate) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: not found (run the previous stage: `dvc repro`)")
@@ -104,7 +123,7 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
     """One method over the segment's frames, resuming where a killed run stopped."""
     params = hfm_params(cfg, key)
     progress_path = out / "progress.json"
-    digest = _digest(depends, method, params.model_dump())
+    digest = _digest(depends, method, params.model_dump(), code_digest())
     done: list[dict] = []
     if progress_path.is_file():
         prog = json.loads(progress_path.read_text())
@@ -150,7 +169,7 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
         write_ply(out / f"frame_{r.index:04d}.ply", MeshData(r.positions.astype(np.float64), tpl.faces, uv=tpl.uv))
         rows.append({"frame": r.index, "chamfer_m": round(r.chamfer, 6), "chamfer_mesh_to_cloud_m": round(r.chamfer_mesh_to_cloud, 6),
                      "intersections": r.intersections, "controls": r.controls, "keypoints_used": r.keypoints_used,
-                     "retrained": r.retrained, "seconds": round(r.seconds, 3), "flag": r.flag})
+                     "retrained": r.retrained, "guard": r.extra.get("guard", ""), "seconds": round(r.seconds, 3), "flag": r.flag})
         write_text(progress_path, json.dumps({"digest": digest, "rows": rows}) + "\n")
     table = pd.DataFrame(rows)
     write_text(out / "frames.csv", table.to_csv(index=False))
