@@ -174,34 +174,36 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     return out, len(verts), len(regions)
 
 
-def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, guarded: list):
-    """The fit ``first`` if it adds no self-intersection to ``prev``; else the first fit that
-    adds none of: without the keypoints whose regions touch the new intersections, then also
-    without keypoint frames, then without keypoints (else the one with the fewest).
+def _keypoints_at(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radius: float) -> list[int]:
+    """Keypoints (indices) detected in ``poses`` whose regions in ``fit`` lie within ``radius``
+    of a vertex of the intersecting triangle ``pairs``."""
+    near = cKDTree(fit[np.unique(tpl.faces[pairs.ravel()])])
+    return [k for k, kv in enumerate(tpl.keypoints) if np.isfinite(poses[k]).all()
+            and np.isfinite(near.query(fit[tpl.grasp_region(int(kv), radius)], distance_upper_bound=radius)[0]).any()]
+
+
+def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int):
+    """``(fit, intersections, note)``: the fit ``first`` if it has no more self-intersections
+    than ``prev`` (``base``); else the first fit that has none more of: without the keypoints
+    whose regions touch the new intersections, then also without keypoint frames, then without
+    keypoints (else the one with the fewest). ``note`` says which ('' for ``first``).
 
     Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
     from pulling its region through a layer; dropping only the keypoints at the intersections
     keeps the others' pull."""
-    base = count_self_intersections(prev, tpl.faces)
     pairs = self_intersections(first[0], tpl.faces)
-    best, best_n = first, len(pairs)
-    if best_n <= base:
-        guarded.append("")
-        return first
-    touched = first[0][np.unique(tpl.faces[pairs.ravel()])]
-    near = cKDTree(touched)
+    if len(pairs) <= base:
+        return first, len(pairs), ""
+    dropped = _keypoints_at(first[0], pairs, tpl, kp, params.keypoint_radius)
     kept = np.array(kp, np.float64, copy=True)
-    dropped = [k for k, kv in enumerate(tpl.keypoints)
-               if np.isfinite(kept[k]).all() and np.isfinite(near.query(first[0][tpl.grasp_region(int(kv), params.keypoint_radius)],
-                                                                         distance_upper_bound=params.keypoint_radius)[0]).any()]
     kept[dropped] = np.nan
-    fallbacks = [(f"keypoints {','.join(map(str, dropped))} dropped", switches, kept)] if dropped else []
+    named = ",".join(map(str, dropped))
+    fallbacks = [(f"keypoints {named} dropped", switches, kept)] if dropped else []
     if switches.use_frames:
-        fallbacks.append(("frames dropped" + (f", keypoints {','.join(map(str, dropped))} too" if dropped else ""),
-                          Switches(switches.use_matches, True, False), kept))
+        fallbacks.append(("frames dropped" + (f", keypoints {named} too" if dropped else ""), Switches(switches.use_matches, True, False), kept))
     if switches.use_matches:
         fallbacks.append(("keypoints dropped", Switches(True, False, False), None))
-    note = "kept"
+    best, best_n, note = first, len(pairs), "kept"
     for name, sw, poses in fallbacks:
         cand = hfm_step(sim, tpl, prev, matches, poses, sw, params)
         n = count_self_intersections(cand[0], tpl.faces)
@@ -209,8 +211,7 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
             best, best_n, note = cand, n, name
         if n <= base:
             break
-    guarded.append(note)
-    return best
+    return best, best_n, note
 
 
 def cpd_step(cloud: np.ndarray, previous: np.ndarray, alpha: float, beta: float, iterations: int, seed: int,
@@ -226,10 +227,13 @@ def cpd_step(cloud: np.ndarray, previous: np.ndarray, alpha: float, beta: float,
     return np.asarray(ty, np.float64)
 
 
-def measure(tpl: ClothTemplate, index: int, positions: np.ndarray, cloud: np.ndarray, samples, t0: float, **kw) -> StepResult:
-    """A :class:`StepResult` with the frame's Chamfer distances and self-intersection count."""
-    c, m = chamfer(cloud, positions, tpl.faces, samples)
-    return StepResult(index, positions, c, m, count_self_intersections(positions, tpl.faces), seconds=time.perf_counter() - t0, **kw)
+def measure(tpl: ClothTemplate, index: int, positions: np.ndarray, cloud: np.ndarray, samples, t0: float,
+            distances: tuple[float, float] | None = None, intersections: int | None = None, **kw) -> StepResult:
+    """A :class:`StepResult` with the frame's Chamfer distances and self-intersection count
+    (computed here unless given)."""
+    c, m = distances if distances is not None else chamfer(cloud, positions, tpl.faces, samples)
+    n = intersections if intersections is not None else count_self_intersections(positions, tpl.faces)
+    return StepResult(index, positions, c, m, n, seconds=time.perf_counter() - t0, **kw)
 
 
 @dataclass
@@ -256,37 +260,41 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
     """
     samples = samples if samples is not None else surface_samples(tpl, 4000)
     prev = np.asarray(start, np.float64)
+    prev_n = count_self_intersections(prev, tpl.faces)
     retrains = retrains_done
     uses_kp = switches.use_keypoints and detect is not None
     for f in frames:
         t0 = time.perf_counter()
         cloud = np.asarray(f.points, np.float64)
-        flags, guarded = [], []
+        flags = []
 
         def fit():
+            """``(Y_t, matches used, keypoints used, intersections or None, guard note)``."""
             kp = detect(cloud, f.colours) if uses_kp else None
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
-            y, nc, nk = hfm_step(sim, tpl, prev, f.matches, kp, switches, params)
-            if switches.keep_topology and kp is not None and nk > 0:
-                y, nc, nk = _guard(sim, tpl, prev, f.matches, kp, switches, params, (y, nc, nk), guarded)
-            return y, nc, nk
+            y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params)
+            if switches.keep_topology and kp is not None and y[2] > 0:
+                y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n)
+                return (*y, n, note)
+            return (*y, None, "")
 
-        y, nc, nk = fit()
-        c, _ = chamfer(cloud, y, tpl.faces, samples)
+        y, nc, nk, n, note = fit()
+        dist = chamfer(cloud, y, tpl.faces, samples)
         redone = False
-        if c > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
+        if dist[0] > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
             retrain(prev)  # backtrack to Y_{t-1}: shapes near it, warm-started detector
             retrains += 1
             redone = True
-            y, nc, nk = fit()
-        res = measure(tpl, f.index, y, cloud, samples, t0, controls=nc, keypoints_used=nk, retrained=redone)
+            y, nc, nk, n, note = fit()
+            dist = chamfer(cloud, y, tpl.faces, samples)
+        res = measure(tpl, f.index, y, cloud, samples, t0, distances=dist, intersections=n, controls=nc, keypoints_used=nk, retrained=redone)
         if res.chamfer > params.chamfer_threshold:
             flags.append(f"Chamfer {res.chamfer:.4f} m above the threshold {params.chamfer_threshold} m")
         if nc == 0 and nk == 0:
             flags.append("nothing to pull the mesh by (no matches, no keypoints)")
         res.flag = "; ".join(flags)
         res.extra["retrains"] = retrains
-        res.extra["guard"] = guarded[-1] if guarded else ""
+        res.extra["guard"] = note
         yield res
-        prev = res.positions
+        prev, prev_n = res.positions, res.intersections
