@@ -8,7 +8,7 @@ from tiebot.cloth.template import make_tie
 from tiebot.config import Config
 from dataclasses import replace
 
-from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, chamfer, estimate, match_controls, surface_samples
+from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, match_controls, surface_samples
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,8 @@ def test_a_drift_backtracks_retrains_and_redoes_the_frame(world):
         state["retrained_near"].append(mesh.copy())
 
     params = HFMParams(settle_steps=40, chamfer_threshold=0.01, max_retrains=1, keypoint_max_jump=0.1)
-    out = list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], params, detect=detect, retrain=retrain))
+    no_cloud = replace(METHODS["no_fm"], use_cloud=False)  # the trigger alone: the cloud term would pull the tie itself
+    out = list(estimate(sim, tpl, frames, rest, no_cloud, params, detect=detect, retrain=retrain))
     assert len(state["retrained_near"]) == 1
     np.testing.assert_allclose(state["retrained_near"][0], rest)  # backtracked to Y_{t-1}
     assert out[0].retrained and not out[1].retrained
@@ -78,7 +79,8 @@ def test_without_a_retrain_budget_the_drift_is_flagged(world):
     moved = rest + [0.0, 0.04, 0.0]
     frames = [FrameInput(1, cloud_of(tpl, moved), np.zeros((3000, 3)), None)]
     detect = lambda p, c: keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)  # noqa: E731
-    out = list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], HFMParams(settle_steps=20, max_retrains=0), detect=detect, retrain=lambda m: None))
+    no_cloud = replace(METHODS["no_fm"], use_cloud=False)
+    out = list(estimate(sim, tpl, frames, rest, no_cloud, HFMParams(settle_steps=20, max_retrains=0), detect=detect, retrain=lambda m: None))
     assert not out[0].retrained and "above the threshold" in out[0].flag
 
 
@@ -99,3 +101,50 @@ def test_a_keypoint_pulled_through_held_cloth_is_dropped(world):
     guarded = list(estimate(sim, tpl, [frame], rest, METHODS["no_lf"], params, detect=detect))[0]
     assert guarded.intersections == 0 and guarded.keypoints_used == 4 and guarded.controls == len(near)
     assert guarded.extra["guard"] == "keypoints 2 dropped"
+
+
+def swung_tip(tpl, rest, angle=0.5, start=0.85):
+    """The tie with its last part (u > ``start``) turned rigidly about the vertical axis through
+    the midline at ``start``: a tip carried sideways, every length kept."""
+    u = tpl.uv[:, 0]
+    pivot = rest[tpl.midline[np.argmin(np.abs(u[tpl.midline] - start))]]
+    c, s = np.cos(angle), np.sin(angle)
+    out = rest.copy()
+    tip = u > start
+    out[tip, :2] = (rest[tip, :2] - pivot[:2]) @ np.array([[c, s], [-s, c]]) + pivot[:2]
+    return out, tip
+
+
+def test_cloud_points_the_mesh_does_not_explain_pull_its_nearest_vertices(world):
+    _, tpl, _, rest = world
+    samples = surface_samples(tpl, 4000)
+    assert len(cloud_controls(rest, cloud_of(tpl, rest), tpl.faces, samples)[0]) == 0  # all explained
+    moved, tip = swung_tip(tpl, rest)
+    cloud = cloud_of(tpl, moved)
+    verts, targets = cloud_controls(rest, cloud, tpl.faces, samples, count=8, distance=0.02)
+    assert 1 <= len(verts) <= 8
+    assert (tpl.uv[verts, 0] > 0.75).all()  # the vertices nearest the swung tip's points
+    from scipy.spatial import cKDTree
+
+    assert cKDTree(cloud).query(targets)[0].max() < 1e-9  # targets are cloud points ...
+    assert cKDTree(rest).query(targets)[0].min() > 0.02  # ... that the mesh did not explain
+    held = verts[:3]
+    assert not np.isin(held, cloud_controls(rest, cloud, tpl.faces, samples, exclude=held)[0]).any()
+
+
+def test_a_tip_without_matches_follows_the_cloud(world):
+    """The tip swings away in one frame and no match survives on it (too fast for the flow):
+    matches alone leave it behind; the cloud term pulls it most of the way, intersection-free."""
+    _, tpl, sim, rest = world
+    moved, tip = swung_tip(tpl, rest)
+    body = np.nonzero(~tip & (tpl.uv[:, 0] < 0.8))[0][::7]
+    matches = np.c_[np.zeros((len(body), 4)), rest[body], rest[body]]  # the rest holds still
+    frame = FrameInput(1, cloud_of(tpl, moved), np.zeros((3000, 3)), matches)
+    params = HFMParams(settle_steps=60)
+    errors = {}
+    for name, sw in (("matches", replace(METHODS["no_kp"], use_cloud=False)), ("with cloud", METHODS["no_kp"])):
+        r = list(estimate(sim, tpl, [frame], rest, sw, params))[0]
+        errors[name] = float(np.linalg.norm(r.positions[tip] - moved[tip], axis=1).mean())
+        assert r.intersections == 0
+    assert r.extra["cloud_controls"] > 0
+    assert errors["with cloud"] < 0.5 * errors["matches"], errors

@@ -67,7 +67,7 @@ def fit_tie1(cfg: Config, folder: Path, tpl: ClothTemplate, detector, settle) ->
         cloud = world(pts)
         if i > 0:
             poses = detector(cloud, col / 255.0)
-            mesh, _, _ = hfm_step(sim, fitted, mesh, None, poses, METHODS["no_fm"], params)
+            mesh = hfm_step(sim, fitted, mesh, None, poses, METHODS["no_fm"], params)[0]
         verts, faces = authors_mesh(folder, n)
         verts = world(verts)
         ref, _ = reference_keypoints(verts, faces, cfg.template.tie.keypoint_fractions)

@@ -7,6 +7,11 @@ For frame t, from the estimate Y_{t-1}:
   vertex of Y_{t-1} (within ``match_radius``); that vertex is pinned and moved by the match's
   displacement. Vertices with several matches take their median displacement; at most
   ``max_controls`` of them, spread by farthest-point sampling;
+* **cloud points the mesh does not explain** (``use_cloud``, not in the paper): cloud points
+  of frame t farther than :data:`CLOUD_DISTANCE` from Y_{t-1}'s surface are farthest-point
+  sampled (:data:`CLOUD_CONTROLS`), and each pulls its nearest free vertex onto itself. A part
+  that moves too fast for the flow (a hand-carried tip: no match survives) would otherwise be
+  left behind for good;
 * **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
   reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
   the detected one; detections farther than ``keypoint_max_jump`` from Y_{t-1} are dropped,
@@ -14,9 +19,9 @@ For frame t, from the estimate Y_{t-1}:
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
-  So (``keep_topology``) a fit that adds self-intersections is redone without the keypoints
-  whose regions touch them, then also without keypoint frames, then without keypoints, and
-  the first that adds none is kept;
+  So (``keep_topology``) a fit that adds self-intersections is redone without the cloud
+  controls, then also without the keypoints whose regions touch them, then also without
+  keypoint frames, then without keypoints, and the first that adds none is kept;
 * Chamfer distance of the cloud X_t to Y_t above ``chamfer_threshold``: back to Y_{t-1},
   retrain the detector on shapes near it (warm start), detect again and redo frame t.
 
@@ -26,8 +31,9 @@ the CPD baseline (:func:`cpd_step`) moves the vertices straight to a non-rigid r
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -47,14 +53,22 @@ class Switches:
     use_matches: bool = True
     use_keypoints: bool = True
     use_frames: bool = True
-    keep_topology: bool = True  # redo a keypoint-driven fit that adds self-intersections (see _guard)
+    use_cloud: bool = True  # pull the mesh toward cloud points it does not explain (see cloud_controls)
+    keep_topology: bool = True  # redo a fit with keypoints or cloud controls that adds self-intersections (see _guard)
+
+
+# The cloud term's size. Code constants, not params, for now: a new HFMConfig field changes
+# tiebot/config.py, on which every DVC stage depends (see docs/real2sim.md). Measured on knot-2,
+# w/o KP: 0.0914 m without, 0.029-0.030 m with 4, 8 or 16 controls at 1-2 cm.
+CLOUD_CONTROLS = 8  # controls per frame
+CLOUD_DISTANCE = 0.02  # m: a cloud point farther than this from the mesh surface is unexplained
 
 
 METHODS: dict[str, Switches] = {
     "ours": Switches(),
-    "no_fm": Switches(use_matches=False),  # keypoints and local frames only
-    "no_kp": Switches(use_keypoints=False, use_frames=False),  # local matches only
-    "no_lf": Switches(use_frames=False),  # local matches and keypoint positions
+    "no_fm": Switches(use_matches=False),  # keypoints and local frames only (and the cloud term)
+    "no_kp": Switches(use_keypoints=False, use_frames=False),  # local matches only (and the cloud term)
+    "no_lf": Switches(use_frames=False),  # local matches and keypoint positions (and the cloud term)
 }
 
 
@@ -124,6 +138,33 @@ def match_controls(mesh: np.ndarray, matches: np.ndarray, params: HFMParams, exc
     return uniq, mesh[uniq] + med
 
 
+def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, samples, exclude: np.ndarray = (),
+                   count: int = CLOUD_CONTROLS, distance: float = CLOUD_DISTANCE,
+                   max_displacement: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+    """Control vertices (C,) and targets (C, 3) for the cloud points (N, 3) that ``mesh`` does not
+    explain: those farther than ``distance`` from its surface (``samples``, see
+    :func:`surface_samples`), farthest-point sampled to ``count``; each takes its nearest vertex
+    not in ``exclude`` (within ``max_displacement``) and moves it onto itself."""
+    none = np.zeros(0, np.int64), np.zeros((0, 3))
+    if count <= 0 or cloud is None or len(cloud) == 0:
+        return none
+    face, bary = samples
+    surface = np.einsum("nk,nkd->nd", bary, mesh[faces[face]])
+    far = cloud[cKDTree(surface).query(cloud)[0] > distance]
+    if len(far) < 2 * count:  # a few stray points (a segmentation speck) pull nothing
+        return none
+    import fpsample
+
+    h = min(5, int(math.log2(len(far))))
+    pick = np.asarray(fpsample.bucket_fps_kdline_sampling(far.astype(np.float32), count, h=h, start_idx=0), np.int64)
+    free = np.setdiff1d(np.arange(len(mesh)), np.asarray(exclude, np.int64))
+    dist, idx = cKDTree(mesh[free]).query(far[pick])
+    ok = dist < max_displacement
+    verts, targets = free[idx[ok]], far[pick][ok]
+    verts, first = np.unique(verts, return_index=True)
+    return verts, targets[first]
+
+
 def keypoint_goals(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, params: HFMParams, use_frames: bool):
     """Regions (list of vertex arrays), their turn centres (key vertices) and goals, for the
     detected keypoint ``poses`` (K, 4, 4); detections too far from the mesh are left out."""
@@ -146,9 +187,12 @@ def keypoint_goals(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, para
 
 
 def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: np.ndarray | None,
-             keypoints: np.ndarray | None, switches: Switches, params: HFMParams) -> tuple[np.ndarray, int, int]:
+             keypoints: np.ndarray | None, switches: Switches, params: HFMParams,
+             cloud: np.ndarray | None = None, samples=None, cloud_drop: np.ndarray = ()) -> tuple[np.ndarray, int, int, int]:
     """One frame: from ``previous`` (V, 3), pull the controls and key regions to their targets,
-    settle while held, let go. Returns Y_t, the number of match controls and of keypoints used."""
+    settle while held, let go. Returns Y_t and the number of match controls, keypoints and
+    cloud controls used (the cloud term needs ``cloud`` (N, 3) and ``samples``; vertices in
+    ``cloud_drop`` are never cloud controls)."""
     sim.set_positions(previous)
     sim.steps = 0  # each frame a function of its start alone: a resumed run repeats it exactly
     regions, centres, goals = ([], [], [])
@@ -158,6 +202,13 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     verts, targets = (np.zeros(0, np.int64), np.zeros((0, 3)))
     if switches.use_matches and matches is not None:
         verts, targets = match_controls(previous, matches, params, exclude=held)
+    n_matches = len(verts)
+    if switches.use_cloud and cloud is not None and samples is not None:
+        cv, ct = cloud_controls(previous, cloud, tpl.faces, samples, exclude=np.r_[held, verts],
+                                max_displacement=params.max_displacement)
+        keep = ~np.isin(cv, np.asarray(cloud_drop, np.int64))
+        cv, ct = cv[keep], ct[keep]
+        verts, targets = np.r_[verts, cv].astype(np.int64), np.r_[targets, ct]
     grasps, poses = [], []
     for region, c, g in zip(regions, centres, goals):
         grasps.append(sim.grasp(region, centre=c))
@@ -171,7 +222,13 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     out = sim.positions[0]
     for g in grasps:
         sim.release(g)
-    return out, len(verts), len(regions)
+    return out, n_matches, len(regions), len(verts) - n_matches
+
+
+def _vertices_near(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, radius: float) -> np.ndarray:
+    """Vertices of ``fit`` within ``radius`` of a vertex of the intersecting triangle ``pairs``."""
+    at = fit[np.unique(tpl.faces[pairs.ravel()])]
+    return np.nonzero(cKDTree(at).query(fit, distance_upper_bound=radius)[0] < radius)[0]
 
 
 def _keypoints_at(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radius: float) -> list[int]:
@@ -182,30 +239,42 @@ def _keypoints_at(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, poses:
             and np.isfinite(near.query(fit[tpl.grasp_region(int(kv), radius)], distance_upper_bound=radius)[0]).any()]
 
 
-def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int):
+def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int, cloud=None, samples=None):
     """``(fit, intersections, note)``: the fit ``first`` if it has no more self-intersections
-    than ``prev`` (``base``); else the first fit that has none more of: without the keypoints
-    whose regions touch the new intersections, then also without keypoint frames, then without
-    keypoints (else the one with the fewest). ``note`` says which ('' for ``first``).
+    than ``prev`` (``base``); else the first fit that has none more of: without the cloud
+    controls and keypoints at the new intersections, then without any cloud control, then also
+    without keypoint frames, then without keypoints (else the one with the fewest). ``note``
+    says which ('' for ``first``).
 
     Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
-    from pulling its region through a layer; dropping only the keypoints at the intersections
-    keeps the others' pull."""
+    (or a cloud control on the wrong layer) from pulling its region through a layer; dropping
+    only the keypoints at the intersections keeps the others' pull."""
     pairs = self_intersections(first[0], tpl.faces)
     if len(pairs) <= base:
         return first, len(pairs), ""
-    dropped = _keypoints_at(first[0], pairs, tpl, kp, params.keypoint_radius)
-    kept = np.array(kp, np.float64, copy=True)
-    kept[dropped] = np.nan
+    near = _vertices_near(first[0], pairs, tpl, params.keypoint_radius)
+    dropped = _keypoints_at(first[0], pairs, tpl, kp, params.keypoint_radius) if kp is not None else []
+    kept = None if kp is None else np.array(kp, np.float64, copy=True)
+    if dropped:
+        kept[dropped] = np.nan
     named = ",".join(map(str, dropped))
-    fallbacks = [(f"keypoints {named} dropped", switches, kept)] if dropped else []
-    if switches.use_frames:
-        fallbacks.append(("frames dropped" + (f", keypoints {named} too" if dropped else ""), Switches(switches.use_matches, True, False), kept))
-    if switches.use_matches:
-        fallbacks.append(("keypoints dropped", Switches(True, False, False), None))
+    fallbacks = []  # (note, switches, keypoints, vertices that may not be cloud controls)
+    if first[3] > 0 or dropped:
+        parts = (["cloud controls there"] if first[3] > 0 else []) + ([f"keypoints {named}"] if dropped else [])
+        fallbacks.append((" and ".join(parts) + " dropped", switches, kept, near))
+    if first[3] > 0:
+        switches = replace(switches, use_cloud=False)
+        fallbacks.append(("cloud" + (f", keypoints {named}" if dropped else "") + " dropped", switches, kept, ()))
+    lead = "cloud, " if first[3] > 0 else ""
+    if kp is not None:
+        if switches.use_frames:
+            fallbacks.append((f"{lead}frames dropped" + (f", keypoints {named} too" if dropped else ""),
+                              replace(switches, use_frames=False), kept, ()))
+        if switches.use_matches:
+            fallbacks.append((f"{lead}keypoints dropped", replace(switches, use_keypoints=False, use_frames=False), None, ()))
     best, best_n, note = first, len(pairs), "kept"
-    for name, sw, poses in fallbacks:
-        cand = hfm_step(sim, tpl, prev, matches, poses, sw, params)
+    for name, sw, poses, drop in fallbacks:
+        cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop)
         n = count_self_intersections(cand[0], tpl.faces)
         if n < best_n:
             best, best_n, note = cand, n, name
@@ -269,32 +338,33 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         flags = []
 
         def fit():
-            """``(Y_t, matches used, keypoints used, intersections or None, guard note)``."""
+            """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
             kp = detect(cloud, f.colours) if uses_kp else None
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
-            y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params)
-            if switches.keep_topology and kp is not None and y[2] > 0:
-                y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n)
+            y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples)
+            if switches.keep_topology and ((kp is not None and y[2] > 0) or y[3] > 0):
+                y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples)
                 return (*y, n, note)
             return (*y, None, "")
 
-        y, nc, nk, n, note = fit()
+        y, nc, nk, ncl, n, note = fit()
         dist = chamfer(cloud, y, tpl.faces, samples)
         redone = False
         if dist[0] > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
             retrain(prev)  # backtrack to Y_{t-1}: shapes near it, warm-started detector
             retrains += 1
             redone = True
-            y, nc, nk, n, note = fit()
+            y, nc, nk, ncl, n, note = fit()
             dist = chamfer(cloud, y, tpl.faces, samples)
         res = measure(tpl, f.index, y, cloud, samples, t0, distances=dist, intersections=n, controls=nc, keypoints_used=nk, retrained=redone)
         if res.chamfer > params.chamfer_threshold:
             flags.append(f"Chamfer {res.chamfer:.4f} m above the threshold {params.chamfer_threshold} m")
-        if nc == 0 and nk == 0:
+        if nc == 0 and nk == 0 and ncl == 0:
             flags.append("nothing to pull the mesh by (no matches, no keypoints)")
         res.flag = "; ".join(flags)
         res.extra["retrains"] = retrains
         res.extra["guard"] = note
+        res.extra["cloud_controls"] = ncl
         yield res
         prev, prev_n = res.positions, res.intersections

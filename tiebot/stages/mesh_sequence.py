@@ -169,7 +169,7 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
         write_ply(out / f"frame_{r.index:04d}.ply", MeshData(r.positions.astype(np.float64), tpl.faces, uv=tpl.uv))
         rows.append({"frame": r.index, "chamfer_m": round(r.chamfer, 6), "chamfer_mesh_to_cloud_m": round(r.chamfer_mesh_to_cloud, 6),
                      "intersections": r.intersections, "controls": r.controls, "keypoints_used": r.keypoints_used,
-                     "retrained": r.retrained, "guard": r.extra.get("guard", ""), "seconds": round(r.seconds, 3), "flag": r.flag})
+                     "retrained": r.retrained, "guard": r.extra.get("guard", ""), "cloud_controls": r.extra.get("cloud_controls", 0), "seconds": round(r.seconds, 3), "flag": r.flag})
         write_text(progress_path, json.dumps({"digest": digest, "rows": rows}) + "\n")
     table = pd.DataFrame(rows)
     write_text(out / "frames.csv", table.to_csv(index=False))
