@@ -98,12 +98,17 @@ def surface_samples(tpl: ClothTemplate, count: int, seed: int = 0) -> tuple[np.n
     return face, rng.dirichlet(np.ones(3), count)
 
 
+def surface_points(positions: np.ndarray, faces: np.ndarray, samples) -> np.ndarray:
+    """The fixed ``samples`` (see :func:`surface_samples`) on the mesh ``positions`` (V, 3): (S, 3) m."""
+    face, bary = samples
+    return np.einsum("nk,nkd->nd", bary, positions[faces[face]])
+
+
 def chamfer(cloud: np.ndarray, positions: np.ndarray, faces: np.ndarray, samples) -> tuple[float, float]:
     """Mean distance (m) of the cloud's points to the mesh surface samples, and of the samples to
     the cloud. The first is the fit (what the camera sees must be on the mesh); the second
     also counts hidden parts of the mesh."""
-    face, bary = samples
-    pts = np.einsum("nk,nkd->nd", bary, positions[faces[face]])
+    pts = surface_points(positions, faces, samples)
     d_cloud = cKDTree(pts).query(cloud)[0]
     d_mesh = cKDTree(cloud).query(pts)[0]
     return float(d_cloud.mean()), float(d_mesh.mean())
@@ -148,9 +153,7 @@ def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, sampl
     none = np.zeros(0, np.int64), np.zeros((0, 3))
     if count <= 0 or cloud is None or len(cloud) == 0:
         return none
-    face, bary = samples
-    surface = np.einsum("nk,nkd->nd", bary, mesh[faces[face]])
-    far = cloud[cKDTree(surface).query(cloud)[0] > distance]
+    far = cloud[cKDTree(surface_points(mesh, faces, samples)).query(cloud)[0] > distance]
     if len(far) < 2 * count:  # a few stray points (a segmentation speck) pull nothing
         return none
     import fpsample
@@ -188,11 +191,11 @@ def keypoint_goals(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, para
 
 def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: np.ndarray | None,
              keypoints: np.ndarray | None, switches: Switches, params: HFMParams,
-             cloud: np.ndarray | None = None, samples=None, cloud_drop: np.ndarray = ()) -> tuple[np.ndarray, int, int, int]:
+             cloud: np.ndarray | None = None, samples=None, cloud_drop: np.ndarray = ()) -> tuple[np.ndarray, int, int, np.ndarray]:
     """One frame: from ``previous`` (V, 3), pull the controls and key regions to their targets,
-    settle while held, let go. Returns Y_t and the number of match controls, keypoints and
-    cloud controls used (the cloud term needs ``cloud`` (N, 3) and ``samples``; vertices in
-    ``cloud_drop`` are never cloud controls)."""
+    settle while held, let go. Returns Y_t, the number of match controls and of keypoints used,
+    and the cloud control vertices (the cloud term needs ``cloud`` (N, 3) and ``samples``;
+    vertices in ``cloud_drop`` are never cloud controls)."""
     sim.set_positions(previous)
     sim.steps = 0  # each frame a function of its start alone: a resumed run repeats it exactly
     regions, centres, goals = ([], [], [])
@@ -203,6 +206,7 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     if switches.use_matches and matches is not None:
         verts, targets = match_controls(previous, matches, params, exclude=held)
     n_matches = len(verts)
+    cv = np.zeros(0, np.int64)
     if switches.use_cloud and cloud is not None and samples is not None:
         cv, ct = cloud_controls(previous, cloud, tpl.faces, samples, exclude=np.r_[held, verts],
                                 max_displacement=params.max_displacement)
@@ -222,7 +226,7 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     out = sim.positions[0]
     for g in grasps:
         sim.release(g)
-    return out, n_matches, len(regions), len(verts) - n_matches
+    return out, n_matches, len(regions), cv
 
 
 def _vertices_near(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, radius: float) -> np.ndarray:
@@ -231,12 +235,11 @@ def _vertices_near(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, radiu
     return np.nonzero(cKDTree(at).query(fit, distance_upper_bound=radius)[0] < radius)[0]
 
 
-def _keypoints_at(fit: np.ndarray, pairs: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radius: float) -> list[int]:
-    """Keypoints (indices) detected in ``poses`` whose regions in ``fit`` lie within ``radius``
-    of a vertex of the intersecting triangle ``pairs``."""
-    near = cKDTree(fit[np.unique(tpl.faces[pairs.ravel()])])
-    return [k for k, kv in enumerate(tpl.keypoints) if np.isfinite(poses[k]).all()
-            and np.isfinite(near.query(fit[tpl.grasp_region(int(kv), radius)], distance_upper_bound=radius)[0]).any()]
+def _keypoints_at(near: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radius: float) -> list[int]:
+    """Keypoints (indices) detected in ``poses`` whose regions (``radius``) hold a vertex of
+    ``near`` (see :func:`_vertices_near`)."""
+    return [k for k, kv in enumerate(tpl.keypoints)
+            if np.isfinite(poses[k]).all() and np.isin(tpl.grasp_region(int(kv), radius), near).any()]
 
 
 def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int, cloud=None, samples=None):
@@ -253,19 +256,23 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     if len(pairs) <= base:
         return first, len(pairs), ""
     near = _vertices_near(first[0], pairs, tpl, params.keypoint_radius)
-    dropped = _keypoints_at(first[0], pairs, tpl, kp, params.keypoint_radius) if kp is not None else []
+    dropped = _keypoints_at(near, tpl, kp, params.keypoint_radius) if kp is not None else []
     kept = None if kp is None else np.array(kp, np.float64, copy=True)
     if dropped:
         kept[dropped] = np.nan
     named = ",".join(map(str, dropped))
+    cloud_used = len(first[3]) > 0
+    cloud_there = bool(np.isin(first[3], near).any())
     fallbacks = []  # (note, switches, keypoints, vertices that may not be cloud controls)
-    if first[3] > 0 or dropped:
-        parts = (["cloud controls there"] if first[3] > 0 else []) + ([f"keypoints {named}"] if dropped else [])
+    if cloud_there or dropped:  # else this fit would be ``first`` again
+        # "cloud controls there": those at the intersections, where there are any (the wording of
+        # the committed outputs; with keypoints dropped too, none of them may have been there).
+        parts = (["cloud controls there"] if cloud_used else []) + ([f"keypoints {named}"] if dropped else [])
         fallbacks.append((" and ".join(parts) + " dropped", switches, kept, near))
-    if first[3] > 0:
+    if cloud_used:
         switches = replace(switches, use_cloud=False)
         fallbacks.append(("cloud" + (f", keypoints {named}" if dropped else "") + " dropped", switches, kept, ()))
-    lead = "cloud, " if first[3] > 0 else ""
+    lead = "cloud, " if cloud_used else ""
     if kp is not None:
         if switches.use_frames:
             fallbacks.append((f"{lead}frames dropped" + (f", keypoints {named} too" if dropped else ""),
@@ -343,28 +350,28 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples)
-            if switches.keep_topology and ((kp is not None and y[2] > 0) or y[3] > 0):
+            if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
                 y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples)
                 return (*y, n, note)
             return (*y, None, "")
 
-        y, nc, nk, ncl, n, note = fit()
+        y, nc, nk, cloud_verts, n, note = fit()
         dist = chamfer(cloud, y, tpl.faces, samples)
         redone = False
         if dist[0] > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
             retrain(prev)  # backtrack to Y_{t-1}: shapes near it, warm-started detector
             retrains += 1
             redone = True
-            y, nc, nk, ncl, n, note = fit()
+            y, nc, nk, cloud_verts, n, note = fit()
             dist = chamfer(cloud, y, tpl.faces, samples)
         res = measure(tpl, f.index, y, cloud, samples, t0, distances=dist, intersections=n, controls=nc, keypoints_used=nk, retrained=redone)
         if res.chamfer > params.chamfer_threshold:
             flags.append(f"Chamfer {res.chamfer:.4f} m above the threshold {params.chamfer_threshold} m")
-        if nc == 0 and nk == 0 and ncl == 0:
+        if nc == 0 and nk == 0 and len(cloud_verts) == 0:
             flags.append("nothing to pull the mesh by (no matches, no keypoints)")
         res.flag = "; ".join(flags)
         res.extra["retrains"] = retrains
         res.extra["guard"] = note
-        res.extra["cloud_controls"] = ncl
+        res.extra["cloud_controls"] = len(cloud_verts)
         yield res
         prev, prev_n = res.positions, res.intersections
