@@ -188,6 +188,8 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
     chamfer_threshold: 0.01
     max_retrains: 1     # per segment and method: a retrain is ~100 s on 2 cores
     cloud_points: 3000
+    cloud_controls: 8     # cloud points the mesh does not explain, pulled per frame; knot-2 w/o KP: 0.0914 m with 0, 0.029-0.030 m with 4, 8 or 16
+    cloud_distance: 0.02  # m: farther from the mesh surface than this is unexplained (1 or 2 cm: same within 1.4 mm)
   cpd: {alpha: 2.0, beta: 0.1, iterations: 50, points: 1500}
   align: {side: auto, scale: false, settle_steps: 300}
   real: ../shared/data/tiebot-web/tie1   # real tie1: alignment on frame 185, w/o-FM fit frame to frame (null: skip)

@@ -318,6 +318,8 @@ class HFMConfig(_Strict):
     chamfer_threshold: float = Field(0.01, gt=0, description="cloud-to-mesh Chamfer distance that triggers a retrain")
     max_retrains: int = Field(1, ge=0, description="retrains per segment and method (each costs about 100 s on 2 cores)")
     cloud_points: int = Field(3000, ge=100)
+    cloud_controls: int = Field(8, ge=0, description="cloud points the mesh does not explain, pulled per frame (farthest-point spread); 0: off")
+    cloud_distance: float = Field(0.02, gt=0, description="a cloud point farther than this from the mesh surface is unexplained")
 
 
 class CPDConfig(_Strict):

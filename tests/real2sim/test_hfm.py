@@ -96,11 +96,35 @@ def test_a_keypoint_pulled_through_held_cloth_is_dropped(world):
     frame = FrameInput(1, cloud_of(tpl, rest), np.zeros((3000, 3)), np.c_[np.zeros((len(near), 4)), rest[near], rest[near]])
     params = HFMParams(settle_steps=40, keypoint_max_jump=0.2)
     detect = lambda p, c: poses  # noqa: E731
-    unguarded = list(estimate(sim, tpl, [frame], rest, replace(METHODS["no_lf"], keep_topology=False), params, detect=detect))[0]
+    ungated = replace(METHODS["no_lf"], gate_keypoints=False)  # the guard alone (the gate might drop it first)
+    unguarded = list(estimate(sim, tpl, [frame], rest, replace(ungated, keep_topology=False), params, detect=detect))[0]
     assert unguarded.intersections > 10 and unguarded.keypoints_used == 5
-    guarded = list(estimate(sim, tpl, [frame], rest, METHODS["no_lf"], params, detect=detect))[0]
+    guarded = list(estimate(sim, tpl, [frame], rest, ungated, params, detect=detect))[0]
     assert guarded.intersections == 0 and guarded.keypoints_used == 4 and guarded.controls == len(near)
     assert guarded.extra["guard"] == "keypoints 2 dropped"
+
+
+def test_a_keypoint_on_matched_cloth_is_not_used(world):
+    """Matches hold the cloth around keypoint 2 still; the detector puts that keypoint 3 cm
+    away. The gate uses only the other four (their regions hold no match), so the cloth stays
+    where the matches say; without the gate (and the topology guard, which would undo it) the
+    keypoint drags its region off."""
+    _, tpl, sim, rest = world
+    poses = keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
+    poses[2, 1, 3] += 0.03
+    kv = tpl.keypoints[2]
+    held = np.nonzero(np.linalg.norm(rest - rest[kv], axis=1) < 0.03)[0]
+    matches = np.c_[np.zeros((len(held), 4)), rest[held], rest[held]]
+    frame = FrameInput(1, cloud_of(tpl, rest), np.zeros((3000, 3)), matches)
+    params = HFMParams(settle_steps=40)
+    detect = lambda p, c: poses  # noqa: E731
+    moved = {}
+    for gate in (True, False):
+        sw = replace(METHODS["ours"], gate_keypoints=gate, keep_topology=gate, use_cloud=False)
+        r = list(estimate(sim, tpl, [frame], rest, sw, params, detect=detect))[0]
+        moved[gate] = float(np.linalg.norm(r.positions[kv] - rest[kv]))
+        assert r.keypoints_used == (4 if gate else 5), (gate, r.keypoints_used, r.extra["guard"])
+    assert moved[True] < 0.003 and moved[False] > 0.015, moved
 
 
 def swung_tip(tpl, rest, angle=0.5, start=0.85):

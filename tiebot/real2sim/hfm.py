@@ -8,14 +8,18 @@ For frame t, from the estimate Y_{t-1}:
   displacement. Vertices with several matches take their median displacement; at most
   ``max_controls`` of them, spread by farthest-point sampling;
 * **cloud points the mesh does not explain** (``use_cloud``, not in the paper): cloud points
-  of frame t farther than :data:`CLOUD_DISTANCE` from Y_{t-1}'s surface are farthest-point
-  sampled (:data:`CLOUD_CONTROLS`), and each pulls its nearest free vertex onto itself. A part
+  of frame t farther than ``cloud_distance`` from Y_{t-1}'s surface are farthest-point
+  sampled (``cloud_controls``), and each pulls its nearest free vertex onto itself. A part
   that moves too fast for the flow (a hand-carried tip: no match survives) would otherwise be
   left behind for good;
 * **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
   reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
   the detected one; detections farther than ``keypoint_max_jump`` from Y_{t-1} are dropped,
-  and frames turned by more than ``keypoint_max_turn`` are used for position only;
+  and frames turned by more than ``keypoint_max_turn`` are used for position only. With
+  ``gate_keypoints`` (not in the paper) a keypoint is used only where no match takes a vertex
+  of its region: matches are the finer, more accurate level, and a detection pulling against
+  them is most often a misdetection (measured: flip-0 0.0243 -> 0.0134 m, knot 0.0532 ->
+  0.0477 m);
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
@@ -54,14 +58,8 @@ class Switches:
     use_keypoints: bool = True
     use_frames: bool = True
     use_cloud: bool = True  # pull the mesh toward cloud points it does not explain (see cloud_controls)
+    gate_keypoints: bool = True  # use a keypoint only where no match takes a vertex of its region
     keep_topology: bool = True  # redo a fit with keypoints or cloud controls that adds self-intersections (see _guard)
-
-
-# The cloud term's size. Code constants, not params, for now: a new HFMConfig field changes
-# tiebot/config.py, on which every DVC stage depends (see docs/real2sim.md). Measured on knot-2,
-# w/o KP: 0.0914 m without, 0.029-0.030 m with 4, 8 or 16 controls at 1-2 cm.
-CLOUD_CONTROLS = 8  # controls per frame
-CLOUD_DISTANCE = 0.02  # m: a cloud point farther than this from the mesh surface is unexplained
 
 
 METHODS: dict[str, Switches] = {
@@ -114,24 +112,35 @@ def chamfer(cloud: np.ndarray, positions: np.ndarray, faces: np.ndarray, samples
     return float(d_cloud.mean()), float(d_mesh.mean())
 
 
-def match_controls(mesh: np.ndarray, matches: np.ndarray, params: HFMParams, exclude: np.ndarray = ()) -> tuple[np.ndarray, np.ndarray]:
-    """Control vertices (C,) and their targets (C, 3) from the matches (M, 10) of frame t.
+def matched_vertices(mesh: np.ndarray, matches: np.ndarray | None, params: HFMParams) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (C,) of ``mesh`` that the matches (M, 10) of frame t take, and the median
+    displacement (C, 3) m of each: every match point of t-1 within ``match_radius`` of a vertex
+    takes its nearest one.
 
     Match rows are ``u0 v0 u1 v1 x0 y0 z0 x1 y1 z1`` (see :class:`tiebot.io.recording.Frame`).
     """
+    none = np.zeros(0, np.int64), np.zeros((0, 3))
     if matches is None or len(matches) == 0:
-        return np.zeros(0, np.int64), np.zeros((0, 3))
+        return none
     p0, p1 = matches[:, 4:7].astype(np.float64), matches[:, 7:10].astype(np.float64)
     disp = p1 - p0
     ok = np.isfinite(disp).all(axis=1) & (np.linalg.norm(disp, axis=1) < params.max_displacement)
     dist, vert = cKDTree(mesh).query(p0[ok])
     vert, disp = vert[dist < params.match_radius], disp[ok][dist < params.match_radius]
     if len(vert) == 0:
-        return np.zeros(0, np.int64), np.zeros((0, 3))
+        return none
     order = np.argsort(vert, kind="stable")
     vert, disp = vert[order], disp[order]
     uniq, start = np.unique(vert, return_index=True)
-    med = np.stack([np.median(d, axis=0) for d in np.split(disp, start[1:])])
+    return uniq, np.stack([np.median(d, axis=0) for d in np.split(disp, start[1:])])
+
+
+def match_controls(mesh: np.ndarray, matches: np.ndarray | None, params: HFMParams, exclude: np.ndarray = (),
+                   matched: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Control vertices (C,) and their targets (C, 3) from the matches (M, 10) of frame t: the
+    :func:`matched_vertices` (or ``matched``, if already found) not in ``exclude``, at most
+    ``max_controls`` of them, spread by farthest-point sampling."""
+    uniq, med = matched if matched is not None else matched_vertices(mesh, matches, params)
     keep = ~np.isin(uniq, np.asarray(exclude, np.int64))
     uniq, med = uniq[keep], med[keep]
     if len(uniq) > params.max_controls:
@@ -144,7 +153,7 @@ def match_controls(mesh: np.ndarray, matches: np.ndarray, params: HFMParams, exc
 
 
 def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, samples, exclude: np.ndarray = (),
-                   count: int = CLOUD_CONTROLS, distance: float = CLOUD_DISTANCE,
+                   count: int = 8, distance: float = 0.02,
                    max_displacement: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
     """Control vertices (C,) and targets (C, 3) for the cloud points (N, 3) that ``mesh`` does not
     explain: those farther than ``distance`` from its surface (``samples``, see
@@ -198,17 +207,23 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     vertices in ``cloud_drop`` are never cloud controls)."""
     sim.set_positions(previous)
     sim.steps = 0  # each frame a function of its start alone: a resumed run repeats it exactly
+    matched = matched_vertices(previous, matches, params) if switches.use_matches else None
     regions, centres, goals = ([], [], [])
     if switches.use_keypoints and keypoints is not None:
         regions, centres, goals = keypoint_goals(previous, tpl, keypoints, params, switches.use_frames)
+        if switches.gate_keypoints and matched is not None and len(matched[0]):
+            # Matches first (the hierarchy): a keypoint is used only where no match holds its region.
+            free = [i for i, r in enumerate(regions) if not np.isin(r, matched[0]).any()]
+            regions, centres, goals = ([x[i] for i in free] for x in (regions, centres, goals))
     held = np.concatenate(regions) if regions else np.zeros(0, np.int64)
     verts, targets = (np.zeros(0, np.int64), np.zeros((0, 3)))
-    if switches.use_matches and matches is not None:
-        verts, targets = match_controls(previous, matches, params, exclude=held)
+    if matched is not None:
+        verts, targets = match_controls(previous, matches, params, exclude=held, matched=matched)
     n_matches = len(verts)
     cv = np.zeros(0, np.int64)
     if switches.use_cloud and cloud is not None and samples is not None:
         cv, ct = cloud_controls(previous, cloud, tpl.faces, samples, exclude=np.r_[held, verts],
+                                count=params.cloud_controls, distance=params.cloud_distance,
                                 max_displacement=params.max_displacement)
         keep = ~np.isin(cv, np.asarray(cloud_drop, np.int64))
         cv, ct = cv[keep], ct[keep]
@@ -265,9 +280,7 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     cloud_there = bool(np.isin(first[3], near).any())
     fallbacks = []  # (note, switches, keypoints, vertices that may not be cloud controls)
     if cloud_there or dropped:  # else this fit would be ``first`` again
-        # "cloud controls there": those at the intersections, where there are any (the wording of
-        # the committed outputs; with keypoints dropped too, none of them may have been there).
-        parts = (["cloud controls there"] if cloud_used else []) + ([f"keypoints {named}"] if dropped else [])
+        parts = (["cloud controls there"] if cloud_there else []) + ([f"keypoints {named}"] if dropped else [])
         fallbacks.append((" and ".join(parts) + " dropped", switches, kept, near))
     if cloud_used:
         switches = replace(switches, use_cloud=False)
