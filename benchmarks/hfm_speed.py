@@ -60,7 +60,8 @@ def main() -> None:
     if args.save_inputs:
         save_inputs(args.case, args.save_inputs, args.frames, args.meshes)
         return
-    cfg = Config()
+    # The pipeline's settings (match radius, simulator), as mesh_sequence runs them.
+    cfg = load("params.yaml") if Path("params.yaml").is_file() else Config()
     blob = np.load(args.inputs)
     tpl = load_template("data/templates/tie.ply") if Path("data/templates/tie.ply").is_file() else make_tie(cfg.template.tie)
     idx = sorted(int(k.split("_")[1]) for k in blob.files if k.startswith("points_"))
