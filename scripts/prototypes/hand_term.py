@@ -16,7 +16,7 @@ To adopt it properly: hand pairs from the segment recording in ``FrameInput``; t
 in ``estimate``'s state and in mesh_sequence's progress.json (a resumed run must restore it to
 stay bit-identical); a unit test; then ``dvc repro`` of the mesh stages.
 
-    python scripts/prototypes/hand_term.py fold fold-0 40 no_kp [start.ply] [--hand]
+    python scripts/prototypes/hand_term.py fold fold-0 40 no_kp [start.ply] [--hand] [--save last.ply]
 """
 
 import os
@@ -110,7 +110,10 @@ from tiebot.stages.mesh_sequence import _inputs, hfm_params
 HAND_ON = "--hand" in sys.argv
 if not HAND_ON:
     H.cloud_controls = _orig
+SAVE = sys.argv[sys.argv.index("--save") + 1] if "--save" in sys.argv else None
 argv = [a for a in sys.argv if a != "--hand"]
+if SAVE:
+    argv = argv[: argv.index("--save")] + argv[argv.index("--save") + 2:]
 case, key = argv[1], argv[2]; n = int(argv[3]); method = argv[4]
 start_ply = argv[5] if len(argv) > 5 else f"data/mesh/{case}/align/initial.ply"
 cfg = load("params.yaml"); params = hfm_params(cfg, key)
@@ -121,9 +124,13 @@ frames = frames[:n]
 if HAND_ON: prepare(seg, frames)
 sim = ClothSim(tpl, cfg.tie_material, cfg.sim)
 start = read_ply(start_ply).vertices
-errs = []; ni = []
+errs = []; ni = []; last = start
 for r in estimate(sim, tpl, frames, start, METHODS[method], params, samples=surface_samples(tpl, 4000)):
     errs.append(vertex_error(r.positions, tpl, truth.frames[r.index].mesh_gt[0], ttpl)); ni.append(r.intersections)
+    last = r.positions
+if SAVE:
+    from tiebot.io.mesh import MeshData, write_ply
+    write_ply(SAVE, MeshData(last, tpl.faces))
 print("hand" if HAND_ON else "no hand", method, "per-frame cm:", " ".join(f"{e*100:.1f}" for e in errs), "mean", f"{np.mean(errs):.4f}", "max int", max(ni), flush=True)
 if HAND_ON:
     print("grasped vertices, mean displacement (m) per frame:", STATS)
