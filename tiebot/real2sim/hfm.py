@@ -135,12 +135,11 @@ def matched_vertices(mesh: np.ndarray, matches: np.ndarray | None, params: HFMPa
     return uniq, np.stack([np.median(d, axis=0) for d in np.split(disp, start[1:])])
 
 
-def match_controls(mesh: np.ndarray, matches: np.ndarray | None, params: HFMParams, exclude: np.ndarray = (),
-                   matched: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def match_controls(mesh: np.ndarray, matches: np.ndarray | None, params: HFMParams, exclude: np.ndarray = ()) -> tuple[np.ndarray, np.ndarray]:
     """Control vertices (C,) and their targets (C, 3) from the matches (M, 10) of frame t: the
-    :func:`matched_vertices` (or ``matched``, if already found) not in ``exclude``, at most
-    ``max_controls`` of them, spread by farthest-point sampling."""
-    uniq, med = matched if matched is not None else matched_vertices(mesh, matches, params)
+    :func:`matched_vertices` not in ``exclude``, at most ``max_controls`` of them, spread by
+    farthest-point sampling."""
+    uniq, med = matched_vertices(mesh, matches, params)
     keep = ~np.isin(uniq, np.asarray(exclude, np.int64))
     uniq, med = uniq[keep], med[keep]
     if len(uniq) > params.max_controls:
@@ -177,6 +176,21 @@ def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, sampl
     return verts, targets[first]
 
 
+def gate_keypoints(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, matches: np.ndarray | None,
+                   params: HFMParams) -> np.ndarray:
+    """The detected keypoint ``poses`` (K, 4, 4), NaN where a match takes a vertex of the
+    keypoint's region on ``mesh`` (Y_{t-1}): matches first, keypoints only where none holds the
+    cloth. Done once per frame on the detections, so the fit and the topology guard see the same
+    keypoints."""
+    taken = matched_vertices(mesh, matches, params)[0]
+    out = np.array(poses, np.float64, copy=True)
+    if len(taken):
+        for k, kv in enumerate(tpl.keypoints):
+            if np.isin(tpl.grasp_region(int(kv), params.keypoint_radius), taken).any():
+                out[k] = np.nan
+    return out
+
+
 def keypoint_goals(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, params: HFMParams, use_frames: bool):
     """Regions (list of vertex arrays), their turn centres (key vertices) and goals, for the
     detected keypoint ``poses`` (K, 4, 4); detections too far from the mesh are left out."""
@@ -207,18 +221,13 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     vertices in ``cloud_drop`` are never cloud controls)."""
     sim.set_positions(previous)
     sim.steps = 0  # each frame a function of its start alone: a resumed run repeats it exactly
-    matched = matched_vertices(previous, matches, params) if switches.use_matches else None
     regions, centres, goals = ([], [], [])
     if switches.use_keypoints and keypoints is not None:
         regions, centres, goals = keypoint_goals(previous, tpl, keypoints, params, switches.use_frames)
-        if switches.gate_keypoints and matched is not None and len(matched[0]):
-            # Matches first (the hierarchy): a keypoint is used only where no match holds its region.
-            free = [i for i, r in enumerate(regions) if not np.isin(r, matched[0]).any()]
-            regions, centres, goals = ([x[i] for i in free] for x in (regions, centres, goals))
     held = np.concatenate(regions) if regions else np.zeros(0, np.int64)
     verts, targets = (np.zeros(0, np.int64), np.zeros((0, 3)))
-    if matched is not None:
-        verts, targets = match_controls(previous, matches, params, exclude=held, matched=matched)
+    if switches.use_matches and matches is not None:
+        verts, targets = match_controls(previous, matches, params, exclude=held)
     n_matches = len(verts)
     cv = np.zeros(0, np.int64)
     if switches.use_cloud and cloud is not None and samples is not None:
@@ -362,6 +371,8 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             kp = detect(cloud, f.colours) if uses_kp else None
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
+            if kp is not None and switches.gate_keypoints and switches.use_matches:
+                kp = gate_keypoints(prev, tpl, kp, f.matches, params)
             y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples)
             if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
                 y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples)
