@@ -257,8 +257,8 @@ class KeypointDataParams(_Strict):
     camera_shift: float = Field(0.05, ge=0, description="camera position jitter, m")
     camera_tilt: float = Field(0.08, ge=0, description="camera direction jitter, rad")
     depth_noise: float = Field(0.001, ge=0, description="Gaussian depth noise, m")
-    occlude_share: float = Field(0.5, ge=0, le=1, description="share of clouds with a hand-sized hole at a control")
-    occlude_radius: float = Field(0.045, ge=0, description="radius of that hole, m")
+    occlude_share: float = Field(0.5, ge=0, le=1, description="share of clouds in which an occluder holds each control")
+    occluder: Literal["hand", "gripper"] = Field("hand", description="what holds the controls there (the demo's hand: tiebot.render.rgbd.Occluder)")
     side_swap: float = Field(0.5, ge=0, le=1, description="share of views with the sides swapped (the tie turned over about its midline)")
     workers: int = Field(2, ge=1, description="simulation processes")
 

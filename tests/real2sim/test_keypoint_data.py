@@ -67,3 +67,19 @@ def test_swapped_sides_flip_z_with_the_colour(made, swap):
     # Right-handed frames either way.
     for pose in clouds.poses[0]:
         np.testing.assert_allclose(np.cross(pose[:3, 2], pose[:3, 0]), pose[:3, 1], atol=1e-5)
+
+
+def test_a_rendered_hand_hides_the_held_control(made):
+    """With ``occlude_share`` 1 the demo's hand is drawn holding each control: the cloth under
+    it is not in the cloud, and the labels still cover the points that are."""
+    cfg, tpl, start, *_ = made
+    k = int(tpl.keypoints[2])
+    held = Shapes(start[None].astype(np.float32), start[k][None, None].astype(np.float32))
+    cam = PinholeCamera.from_config(cfg.camera)
+    near = {}
+    for share in (0.0, 1.0):
+        params = PARAMS.model_copy(update={"views": 1, "side_swap": 0.0, "occlude_share": share})
+        clouds = render_clouds(tpl, held, cam, params, 256, cfg.render, seed=2)
+        near[share] = int((np.linalg.norm(clouds.points[0, :, :2] - start[k, :2], axis=1) < 0.02).sum())
+        assert clouds.prob.max() > 0.5
+    assert near[0.0] >= 3 and near[1.0] == 0

@@ -46,6 +46,8 @@ def test_keypoints_stage_writes_a_checkpoint_and_keypoints_per_frame(stage_dirs)
     met = keypoints.run(cfg, root / "templates", root / "demo", root / "segment", root / "models", root / "keypoints", root / "reports")
     net, params, meta = load_checkpoint(root / "models/initial.pt")
     assert params == cfg.keypoints.net and meta["trained_near"] == "knot frame 0" and meta["steps"] == 3
+    # No seconds in the checkpoint (they are in the metrics): the same training, the same bytes.
+    assert not [k for k in meta if k.endswith("_s")]
     rec = read_recording(root / "keypoints/knot.mcap")
     assert len(rec) == 3 and all(f.keypoints.shape == (5, 4, 4) for f in rec.frames)
     R = rec.frames[0].keypoints[:, :3, :3]

@@ -58,7 +58,7 @@ class Switches:
     use_keypoints: bool = True
     use_frames: bool = True
     use_cloud: bool = True  # pull the mesh toward cloud points it does not explain (see cloud_controls)
-    gate_keypoints: bool = True  # use a keypoint only where no match takes a vertex of its region
+    gate_keypoints: bool = True  # estimate drops a detection whose region a match takes (hfm_step itself never gates)
     keep_topology: bool = True  # redo a fit with keypoints or cloud controls that adds self-intersections (see _guard)
 
 

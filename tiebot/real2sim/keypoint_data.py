@@ -187,7 +187,7 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
     net that z points down, whatever the colour it sees (measured: 160° errors where the back
     shows). Clouds are farthest-point sampled, as the detector samples them.
     """
-    from tiebot.render.rgbd import ClothMesh, Renderer  # PyBullet: only where clouds are rendered
+    from tiebot.render.rgbd import ClothMesh, Occluder, Renderer  # PyBullet: only where clouds are rendered
 
     rng = np.random.default_rng(seed)
     aspect = float(np.ptp(tpl.vertices[:, 0]) / np.ptp(tpl.vertices[:, 1]))
@@ -199,21 +199,25 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
             # The same surface with the other side up: the tie turned over about its midline
             # (its outline is symmetric in v), so front and back swap and v mirrors.
             swapped_sides = ClothMesh(verts, tpl.faces[:, ::-1], tpl.uv * [1.0, -1.0] + [0.0, 1.0], aspect)
+            controls = shapes.controls[s][np.isfinite(shapes.controls[s]).all(axis=1)]
             clouds = []
             for _ in range(params.views):
                 view_cam = jittered_camera(cam, verts.mean(axis=0), params.camera_shift, params.camera_tilt, rng)
                 swapped = bool(rng.random() < params.side_swap)
-                view = renderer.render(view_cam, [swapped_sides if swapped else cloth])
+                drawn = [swapped_sides if swapped else cloth]
+                # The demonstrator's hand, drawn as the demo draws it, holds every control: it hides
+                # what lies under it *and* whatever it hides of a lifted part from this camera. A
+                # cylindrical hole of its size (before) left the demo's clouds unlike any training
+                # cloud (Table 3, frame 58: 0.069 m with the hole, 0.032 m with the hand).
+                hands = []
+                if len(controls) and rng.random() < params.occlude_share:
+                    hands = [Occluder(tuple(c), params.occluder, float(rng.uniform(-np.pi, np.pi))) for c in controls]
+                view = renderer.render(view_cam, drawn, hands)
+                if hands and view.cloth_mask.sum() < points // 4:
+                    view = renderer.render(view_cam, drawn)  # the hands hid nearly all of it: no use
                 depth = view.depth + rng.normal(0.0, params.depth_noise, view.depth.shape).astype(np.float32)
                 pts, rc = view_cam.backproject(depth, view.cloth_mask)
                 col = view.color[rc[:, 0], rc[:, 1]].astype(np.float32) / 255.0
-                controls = shapes.controls[s][np.isfinite(shapes.controls[s]).all(axis=1)]
-                if len(controls) and rng.random() < params.occlude_share:
-                    # A hand holding the cloth hides the points around it from above.
-                    c = controls[rng.integers(len(controls))]
-                    keep = np.linalg.norm(pts[:, :2] - c[:2], axis=1) > params.occlude_radius
-                    if keep.sum() >= points // 4:
-                        pts, col = pts[keep], col[keep]
                 if len(pts) < 16:
                     continue
                 pick = sample_cloud(pts, points, rng, random_start=True)

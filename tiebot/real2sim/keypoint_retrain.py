@@ -47,6 +47,11 @@ class TrainReport:
             "total_s": round(self.total_s, 2)
         }
 
+    def provenance(self) -> dict:
+        """:meth:`summary` without the seconds: what a checkpoint keeps, so that the same
+        training gives a byte-identical file (timings go to the metrics files)."""
+        return {k: v for k, v in self.summary().items() if not k.endswith("_s")}
+
 
 class KeypointTrainer:
     """Makes training clouds in simulation and trains detectors; holds the simulator workers.

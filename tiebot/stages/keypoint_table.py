@@ -149,11 +149,11 @@ def run(
             current, rep = trainer.train_near(true_shape(truth_tpl, truth, t - 1, tpl), seed=cfg.seed + 1 + i, net=current)
             retrains.append(rep.summary() | {"frame": t})
             save_checkpoint(model_dir / "table3" / f"iterative_{t:04d}.pt", current, cfg.keypoints.net,
-                            {"method": "Iterative", "trained_near_frame": t - 1, "case": ev.case, **rep.summary()})
+                            {"method": "Iterative", "trained_near_frame": t - 1, "case": ev.case, **rep.provenance()})
             score("Iterative", trainer.detector(current), t)
         steps = sum(r["steps"] for r in retrains)
         rs_net, rs_rep = trainer.train_random(true_shape(truth_tpl, truth, 0, tpl), seed=cfg.seed + 100, steps=steps, net=net)
-        save_checkpoint(model_dir / "table3" / "rs.pt", rs_net, cfg.keypoints.net, {"method": "RS", "case": ev.case, **rs_rep.summary()})
+        save_checkpoint(model_dir / "table3" / "rs.pt", rs_net, cfg.keypoints.net, {"method": "RS", "case": ev.case, **rs_rep.provenance()})
         rs = trainer.detector(rs_net)
         for t in frames:
             score("RS", rs, t)

@@ -157,7 +157,7 @@ def run(
     model_path = model_dir / "initial.pt"
     with KeypointTrainer(cfg, tpl, recording_camera(truth)) as trainer:
         net, report = trainer.train_near(start, seed=cfg.seed)
-    save_checkpoint(model_path, net, cfg.keypoints.net, {"trained_near": "knot frame 0", **report.summary()})
+    save_checkpoint(model_path, net, cfg.keypoints.net, {"trained_near": "knot frame 0", **report.provenance()})
     write_text(report_dir / "keypoints" / "training.csv", pd.DataFrame(report.history).to_csv(index_label="step", float_format="%.6g"))
     detector = KeypointDetector(net.cpu(), cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
     metrics: dict = {"initial_training": report.summary()}

@@ -114,7 +114,7 @@ class _Detector:
         trainer = self.trainer_factory()
         net, rep = trainer.train_near(mesh, seed=self.seed + len(self.events), net=self.net)
         self.detector.net = net.eval()
-        self.events.append(rep.summary())
+        self.events.append(rep.provenance())  # no seconds: the checkpoint stays byte-identical run to run
         save_checkpoint(self.out / "detector.pt", self.net, self.cfg.keypoints.net, {"retrains": self.events})
 
 
