@@ -16,6 +16,9 @@ training clouds are, "demo" = the segment stage's cloud; position m / z° / x°)
   0.0085 / 17.2 / 17.2, demo 0.063 / 26.4 / 47.5. A finer first level (512 centres, 2 cm), fresh:
   clean 0.0072 / 20.4 / 19.8 against 0.0062 / 9.4 / 18.2 for the default net, fresh: no gain.
 * Frame 78, 144 x 1500: demo 0.0111 / 26.3 / 27.6; even its own training clouds are at z 31°.
+* Spread: another 16 hand shapes (the first 48 clouds of a 48-shape hand set, warm start from
+  the new chain's iterative_0039.pt, CPU): demo 0.0638 / 20.6 / 40.7; all 144 of its clouds x
+  600 steps: 0.0318 / 24.1 / 38.8. With the hole, 144 x 1500 (H200) stayed at 0.063 on the demo.
 * Retrain training time, 150 steps: 9.8 s H200, 219-352 s on this 2-core box (loaded).
 
 Two halves, so that the training can run on a GPU machine without PyBullet or Newton:
