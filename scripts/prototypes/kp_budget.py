@@ -10,8 +10,9 @@ training clouds are, "demo" = the segment stage's cloud; position m / z° / x°)
 
 * Table 3's own iterative_0058.pt (16 shapes, 150 steps, hole occlusion): clean 0.0084 / 17.0 /
   27.5, demo 0.0686 / 13.8 / 61.6: the shape gap is small, the demo's clouds are the problem.
-* Same 16 shapes rendered with the demo's hand at the controls (``--hand``; adopted in
-  keypoint_data.render_clouds): demo 0.0322 / 30.5 / 51.4 (CPU), 0.0355 / 34.1 / 49.9 (H200).
+* Same 16 shapes rendered with the demo's hand at the controls (then a ``--hand`` copy of
+  render_clouds here; since c280100 what keypoint_data.render_clouds does, so `make` now renders
+  hands and the hole results need the code before c280100): demo 0.0322 / 30.5 / 51.4 (CPU), 0.0355 / 34.1 / 49.9 (H200).
 * Budget, hole data: 144 clouds x 1500 steps: clean 0.0086 / 7.7 / 16.8, own training clouds
   0.0085 / 17.2 / 17.2, demo 0.063 / 26.4 / 47.5. A finer first level (512 centres, 2 cm), fresh:
   clean 0.0072 / 20.4 / 19.8 against 0.0062 / 9.4 / 18.2 for the default net, fresh: no gain.
@@ -35,52 +36,6 @@ import time
 
 import numpy as np
 import torch
-
-
-def render_clouds_with_hands(tpl, shapes, cam, params, points, render_cfg, seed, progress=None):
-    """tiebot.real2sim.keypoint_data.render_clouds, but a held control is hidden by the demo's
-    rendered hand (palm and arm, :class:`tiebot.render.rgbd.Occluder`), not by a cylindrical hole."""
-    from tiebot.cloth.keypoint_frames import keypoint_poses, point_labels
-    from tiebot.perception.keypoints import sample_cloud
-    from tiebot.real2sim.keypoint_data import CloudSet, jittered_camera
-    from tiebot.render.rgbd import ClothMesh, Occluder, Renderer
-
-    rng = np.random.default_rng(seed)
-    aspect = float(np.ptp(tpl.vertices[:, 0]) / np.ptp(tpl.vertices[:, 1]))
-    out = {k: [] for k in ("points", "colours", "prob", "z", "x", "poses")}
-    with Renderer(render_cfg, seed=seed) as renderer:
-        for s, verts in enumerate(shapes.positions.astype(np.float64)):
-            poses = keypoint_poses(verts, tpl.faces, tpl.uv, tpl.keypoints)
-            cloth = ClothMesh(verts, tpl.faces, tpl.uv, aspect)
-            swapped_sides = ClothMesh(verts, tpl.faces[:, ::-1], tpl.uv * [1.0, -1.0] + [0.0, 1.0], aspect)
-            controls = shapes.controls[s][np.isfinite(shapes.controls[s]).all(axis=1)]
-            clouds = []
-            for _ in range(params.views):
-                view_cam = jittered_camera(cam, verts.mean(axis=0), params.camera_shift, params.camera_tilt, rng)
-                swapped = bool(rng.random() < params.side_swap)
-                hands = []
-                if len(controls) and rng.random() < params.occlude_share:
-                    hands = [Occluder(tuple(c), "hand", float(rng.uniform(-np.pi, np.pi))) for c in controls]
-                view = renderer.render(view_cam, [swapped_sides if swapped else cloth], hands)
-                depth = view.depth + rng.normal(0.0, params.depth_noise, view.depth.shape).astype(np.float32)
-                pts, rc = view_cam.backproject(depth, view.cloth_mask)
-                col = view.color[rc[:, 0], rc[:, 1]].astype(np.float32) / 255.0
-                if len(pts) < points // 4:
-                    continue
-                pick = sample_cloud(pts, points, rng, random_start=True)
-                clouds.append((pts[pick], col[pick], swapped))
-            if clouds:
-                pts = np.concatenate([c[0] for c in clouds])
-                prob, z, x = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma)
-                for i, (p, col, swapped) in enumerate(clouds):
-                    rows = slice(i * points, (i + 1) * points)
-                    sign = -1.0 if swapped else 1.0
-                    view_poses = poses * ([1.0, sign, sign, 1.0] if swapped else 1.0)
-                    for k, v in zip(out, (p, col, prob[rows], sign * z[rows], x[rows], view_poses)):
-                        out[k].append(np.asarray(v, np.float32))
-            if progress is not None:
-                progress.update(1)
-    return CloudSet(*(np.stack(out[k]) for k in out))
 
 
 def make(args) -> None:
@@ -110,10 +65,6 @@ def make(args) -> None:
             old = np.load(args.out)
             clouds, sim_s, render_s = _Clouds(**{k: old[k] for k in ("points", "colours", "prob", "z", "x", "poses")}), 0.0, 0.0
         else:
-            if args.hand:
-                import tiebot.real2sim.keypoint_retrain as R
-
-                R.render_clouds = render_clouds_with_hands
             clouds, sim_s, render_s = trainer.clouds_near(true_shape(truth_tpl, truth, t - 1, tpl), args.shapes, seed=cfg.seed + 1 + i)
         idx = trainer.detector(trainer.new_net(0)).sample(points)
         # The test shape itself, rendered as the training clouds are (no hand, no segmentation):
@@ -255,7 +206,6 @@ def main() -> None:
     m.add_argument("frame", type=int)
     m.add_argument("--shapes", type=int, default=16)
     m.add_argument("--out", required=True)
-    m.add_argument("--hand", action="store_true", help="occlude with a rendered hand at a held control, not a hole")
     m.add_argument("--reuse", action="store_true", help="keep the training clouds already in --out")
     f = sub.add_parser("fit")
     f.add_argument("data")
