@@ -148,7 +148,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     camera_shift: 0.05
     camera_tilt: 0.08
     depth_noise: 0.001
-    occlude_share: 0.5    # clouds in which a rendered hand holds each control, as in the demo (a 4.5 cm hole before: frame 58 of Table 3 0.069 -> 0.032 m)
+    occlude_share: 0.5    # clouds in which a rendered hand holds each control, as in the demo (a 4.5 cm hole before; docs/keypoints.md)
     occluder: hand
     side_swap: 0.5      # views with the tie turned over (front/back swapped): z must follow colour
     workers: 2

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -93,8 +94,6 @@ class _Clouds:
 
 
 def fit(args) -> None:
-    import io
-
     from tiebot.config import load
     from tiebot.nets.keypoint_train import load_checkpoint, train
     from tiebot.perception.keypoints import KeypointDetector
@@ -113,8 +112,7 @@ def fit(args) -> None:
     n = args.clouds or len(d["points"])
     clouds = _Clouds(**{k: d[k][:n] for k in ("points", "colours", "prob", "z", "x", "poses")})
     dev = torch.device(args.device)
-    blob = io.BytesIO(d["warm"].tobytes())
-    torch.save(torch.load(blob, map_location="cpu", weights_only=True), "/tmp/_warm.pt")
+    Path("/tmp/_warm.pt").write_bytes(d["warm"].tobytes())  # the checkpoint's own bytes, as `make` stored them
     net, net_params, _ = load_checkpoint(args.model or "/tmp/_warm.pt", dev)
     if args.fresh:
         from tiebot.nets.keypoint_train import net_config
@@ -129,6 +127,12 @@ def fit(args) -> None:
     # Inference on pre-sampled clouds: the detector samples nothing when N == points.
     det = KeypointDetector(net, net_params, cfg.keypoints.decode, dev)
 
+    def report(line: str) -> None:
+        print(line, flush=True)
+        if args.log:
+            with open(args.log, "a") as fh:
+                fh.write(line + "\n")
+
     def score(tag: str) -> None:
         e = pose_errors(det.predict(d["test_points"], d["test_colours"])[0].poses, d["test_true"])
         def over(pts, cols, poses):
@@ -141,10 +145,7 @@ def fit(args) -> None:
                 f"x {np.round(e['x'], 0).tolist()} | train-fit (mean/median) {txt(own)}")
         if "clean_points" in d:
             line += f" | clean renders of the test shape {txt(over(d['clean_points'], d['clean_colours'], d['clean_poses']))}"
-        print(line, flush=True)
-        if args.log:
-            with open(args.log, "a") as fh:
-                fh.write(line + "\n")
+        report(line)
 
     score(args.model or "warm-start")
     if args.steps == 0:
@@ -154,10 +155,7 @@ def fit(args) -> None:
     det.net = net.eval()
     msg = (f"RESULT trained {args.steps} steps in {time.perf_counter() - t0:.1f} s on {dev}, loss {hist[-1]['total']:.4f} "
           f"(prob {hist[-1]['prob']:.4f} z {hist[-1]['z']:.3f} x {hist[-1]['x']:.3f})")
-    print(msg)
-    if args.log:
-        with open(args.log, "a") as fh:
-            fh.write(msg + "\n")
+    report(msg)
     score(f"clouds {len(clouds)} steps {args.steps}{' fresh' if args.fresh else ''}")
 
 

@@ -208,7 +208,8 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                 # The demonstrator's hand, drawn as the demo draws it, holds every control: it hides
                 # what lies under it *and* whatever it hides of a lifted part from this camera. A
                 # cylindrical hole of its size (before) left the demo's clouds unlike any training
-                # cloud (Table 3, frame 58: 0.069 m with the hole, 0.032 m with the hand).
+                # cloud (docs/keypoints.md: Table 3 frame 58, hole 0.069 m; hands 0.032-0.064 m
+                # with 16 shapes, 0.032 m with 48).
                 hands = []
                 if len(controls) and rng.random() < params.occlude_share:
                     hands = [Occluder(tuple(c), params.occluder, float(rng.uniform(-np.pi, np.pi))) for c in controls]
