@@ -226,6 +226,8 @@ stages:
         - tiebot/config.py
         - tiebot/cloth
         - tiebot/nets
+        - tiebot/perception/flow.py
+        - tiebot/perception/hand.py
         - tiebot/perception/keypoints.py
         - tiebot/real2sim/hfm.py
         - tiebot/real2sim/keypoint_data.py
@@ -263,6 +265,7 @@ stages:
       - tiebot/eval/real_mesh.py
       - tiebot/eval/real_tie1.py
       - tiebot/nets
+      - tiebot/perception/hand.py
       - tiebot/perception/keypoints.py
       - tiebot/real2sim/align.py
       - tiebot/real2sim/hfm.py

@@ -166,6 +166,8 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     colour_jitter: 0.2
   decode:
     top_share: 0.05
+    axes: top           # top: axes from the top share weighted by p**axis_power; ball: every point within axis_radius (the 3 cm ball: Table 3 z / x 22.9 / 27.9 deg, top p**16: 19.6 / 22.7, same checkpoints)
+    axis_power: 16
     axis_radius: 0.03
   eval:
     case: knot
@@ -190,6 +192,16 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
     cloud_points: 3000
     cloud_controls: 8     # cloud points the mesh does not explain, pulled per frame; knot-2 w/o KP: 0.0914 m with 0, 0.029-0.030 m with 4, 8 or 16
     cloud_distance: 0.02  # m: farther from the mesh surface than this is unexplained (1 or 2 cm: same within 1.4 mm)
+    hand:                 # the hand term: cloth the hand holds out of view moves with the hand's points (tiebot/perception/hand.py)
+      min_height: 0.015   # m above the table (z = 0): a non-cloth point higher than this, lower than max_height and within reach of the cloth is the hand
+      max_height: 0.6
+      reach: 0.15
+      min_points: 5
+      flow_check: 1.0     # px, the flow's round trip
+      max_step: 0.15      # m between frames
+      hold_radius: 0.03   # an unseen vertex this near the hand is held, until the cloud sees it again
+      seen_distance: 0.01
+      motion_radius: 0.06 # a held vertex moves by the median motion of the hand points this near it
   cpd: {alpha: 2.0, beta: 0.1, iterations: 50, points: 1500}
   align: {side: auto, scale: false, settle_steps: 300}
   real: ../shared/data/tiebot-web/tie1   # real tie1: alignment on frame 185, w/o-FM fit frame to frame (null: skip)

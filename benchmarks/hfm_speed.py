@@ -25,6 +25,7 @@ from tiebot.cloth.sim import ClothSim
 from tiebot.cloth.template import load_template, make_tie
 from tiebot.config import Config, load
 from tiebot.io.atomic import write_text
+from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hfm import METHODS, FrameInput, cpd_step, estimate, surface_samples
 
 
@@ -39,10 +40,14 @@ def save_inputs(case: str, path: Path, frames: int, meshes: Path) -> None:
     net, p, _ = load_checkpoint("models/keypoints/initial.pt")
     det = KeypointDetector(net, p, cfg.keypoints.decode)
     blob = {"start": read_ply(meshes / case / "align" / "initial.ply").vertices}
+    from tiebot.perception.hand import hand_motion
+
     for t in range(1, min(frames + 1, len(seg))):
         f = seg.frames[t]
         col = f.point_colors.astype(np.float64) / 255.0
         blob[f"points_{t}"], blob[f"colours_{t}"], blob[f"matches_{t}"] = f.points, col, mt.frames[t].matches
+        hand = hand_motion(seg.calibration, seg.frames[t - 1], f, cfg.mesh_sequence.hfm.hand)  # as mesh_sequence computes it
+        blob[f"hand_start_{t}"], blob[f"hand_end_{t}"], blob[f"hand_cloth_{t}"] = hand.start, hand.end, hand.cloth
         blob[f"keypoints_{t}"] = det.predict(f.points.astype(np.float64), col)[0].poses
     np.savez_compressed(path, **blob)
 
@@ -65,7 +70,10 @@ def main() -> None:
     blob = np.load(args.inputs)
     tpl = load_template("data/templates/tie.ply") if Path("data/templates/tie.ply").is_file() else make_tie(cfg.template.tie)
     idx = sorted(int(k.split("_")[1]) for k in blob.files if k.startswith("points_"))
-    frames = [FrameInput(t, blob[f"points_{t}"].astype(np.float64), blob[f"colours_{t}"], blob[f"matches_{t}"]) for t in idx]
+    def hand(t):  # inputs saved before the hand term have none
+        return HandMotion(*(blob[f"hand_{k}_{t}"] for k in ("start", "end", "cloth"))) if f"hand_start_{t}" in blob.files else None
+
+    frames = [FrameInput(t, blob[f"points_{t}"].astype(np.float64), blob[f"colours_{t}"], blob[f"matches_{t}"], hand(t)) for t in idx]
     kps = {t: blob[f"keypoints_{t}"] for t in idx}
     start = blob["start"]
     params = cfg.mesh_sequence.hfm

@@ -283,7 +283,11 @@ class KeypointDecodeParams(_Strict):
     """Inference decoding (paper appendix): top share per keypoint, weighted mean, neighbour axes."""
 
     top_share: float = Field(0.05, gt=0, le=1)
-    axis_radius: float = Field(0.03, gt=0, description="axes average the predictions within this distance, m")
+    axes: Literal["top", "ball"] = Field(
+        "top", description="top: the axes average the top share's predictions, weighted by p**axis_power; "
+                           "ball: they average every prediction within axis_radius of the keypoint")
+    axis_power: float = Field(16.0, ge=0, description="exponent of the probabilities weighting the axes (axes: top)")
+    axis_radius: float = Field(0.03, gt=0, description="axes average the predictions within this distance, m (axes: ball)")
 
 
 class KeypointEvalParams(_Strict):
@@ -305,6 +309,21 @@ class KeypointsConfig(_Strict):
     eval: KeypointEvalParams = KeypointEvalParams()
 
 
+class HandConfig(_Strict):
+    """The demonstrator's hand (tiebot/perception/hand.py) and the cloth it holds (the hand term
+    of tiebot/real2sim/hfm.py); distances in m."""
+
+    min_height: float = Field(0.015, ge=0, description="non-cloth points higher than this above the table (z = 0) may be the hand")
+    max_height: float = Field(0.6, gt=0, description="and lower than this")
+    reach: float = Field(0.15, gt=0, description="and within this of the cloth seen")
+    min_points: int = Field(5, ge=1, description="fewer hand points than this: no hand seen")
+    flow_check: float = Field(1.0, gt=0, description="px: flow round-trip error above this drops a hand pixel")
+    max_step: float = Field(0.15, gt=0, description="a hand point moving farther between frames is dropped")
+    hold_radius: float = Field(0.03, gt=0, description="a vertex unseen and this near a hand point is held by the hand")
+    seen_distance: float = Field(0.01, gt=0, description="a vertex within this of the cloud is seen (and let go)")
+    motion_radius: float = Field(0.06, gt=0, description="a held vertex moves by the median motion of the hand points within this")
+
+
 class HFMConfig(_Strict):
     """One HFM step (tiebot/real2sim/hfm.py); distances in m."""
 
@@ -320,6 +339,7 @@ class HFMConfig(_Strict):
     cloud_points: int = Field(3000, ge=100)
     cloud_controls: int = Field(8, ge=0, description="cloud points the mesh does not explain, pulled per frame (farthest-point spread); 0: off")
     cloud_distance: float = Field(0.02, gt=0, description="a cloud point farther than this from the mesh surface is unexplained")
+    hand: HandConfig = Field(default_factory=HandConfig, description="the hand term: cloth the hand holds out of view moves with it")
 
 
 class CPDConfig(_Strict):

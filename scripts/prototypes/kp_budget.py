@@ -20,7 +20,17 @@ training clouds are, "demo" = the segment stage's cloud; position m / z° / x°)
 * Spread: another 16 hand shapes (the first 48 clouds of a 48-shape hand set, warm start from
   the new chain's iterative_0039.pt, CPU): demo 0.0638 / 20.6 / 40.7; all 144 of its clouds x
   600 steps: 0.0318 / 24.1 / 38.8. With the hole, 144 x 1500 (H200) stayed at 0.063 on the demo.
-* Retrain training time, 150 steps: 9.8 s H200, 219-352 s on this 2-core box (loaded).
+* Budget, hand data (2026-12-16, H100): all 144 hand clouds x 1,500 steps from the warm start:
+  demo 0.0328 / 32.2 / 38.5 and, a second identical call (CUDA is not deterministic),
+  0.0376 / 40.0 / 41.5; fresh 0.0352 / 32.7 / 38.0. The 600 CPU steps gave 0.0318 / 24.1 / 38.8:
+  more steps do not help on the demo's cloud; the net fits its own training clouds to z 16-17°,
+  x 18-19°, about the 3 cm ball's decoding floor (oracle below).
+* Decoding of the same outputs (``--variants``; the 1,500-step hand net, z° / x°): train-fit
+  ball 3 cm 16.5 / 18.9, top 5 % weighted p^16 15.0 / 13.6; demo 40.0 / 41.5 against
+  17.3 / 21.3 (5 keypoints). Over Table 3's own checkpoints p^16 gave 19.6 / 22.7 against
+  22.9 / 27.9: adopted as ``keypoints.decode.axes: top``.
+* Retrain training time, 150 steps: 9.8 s H200, 219-352 s on this 2-core box (loaded);
+  1,500 steps 88-94 s on an H100.
 
 Two halves, so that the training can run on a GPU machine without PyBullet or Newton:
 
@@ -146,6 +156,39 @@ def fit(args) -> None:
         if "clean_points" in d:
             line += f" | clean renders of the test shape {txt(over(d['clean_points'], d['clean_colours'], d['clean_poses']))}"
         report(line)
+        if args.variants:
+            report(f"RESULT variants {tag} | test {variants([d['test_points']], [d['test_colours']], [d['test_true']])} | clean "
+                   f"{variants(d['clean_points'], d['clean_colours'], d['clean_poses'])} | train-fit "
+                   f"{variants(clouds.points[::max(1, len(clouds) // 12)], clouds.colours[::max(1, len(clouds) // 12)], clouds.poses[::max(1, len(clouds) // 12)])}")
+
+    def variants(pts_list, col_list, pose_list) -> str:
+        """Mean z/x errors (deg) of other decodings of the same per-point outputs."""
+        from scipy.spatial import cKDTree
+
+        from tiebot.cloth.keypoint_frames import orthonormal_frame
+
+        res: dict[str, list] = {}
+        for pts, cols, poses in zip(pts_list, col_list, pose_list):
+            kp, out = det.predict(pts, cols)
+            q, prob, nz, nx = out["points"], out["prob"], out["normal"], out["direction"]
+            tree, top = cKDTree(q), max(1, int(round(0.05 * len(q))))
+            for k in range(prob.shape[1]):
+                idx = np.argpartition(-prob[:, k], top - 1)[:top]
+                p = kp.poses[k, :3, 3]
+                cands = {}
+                for r in (0.01, 0.02, 0.03):
+                    near = np.asarray(tree.query_ball_point(p, r), dtype=np.int64)
+                    near = near if len(near) else idx
+                    cands[f"ball{r}"] = (nz[near].mean(0), nx[near].mean(0))
+                for e in (1, 4, 16):
+                    ww = prob[idx, k] ** e / (prob[idx, k] ** e).sum()
+                    cands[f"top5%p^{e}"] = (ww @ nz[idx], ww @ nx[idx])
+                nn = tree.query(p, 5)[1]
+                cands["5nn"] = (nz[nn].mean(0), nx[nn].mean(0))
+                for name, (zz, xx) in cands.items():
+                    r = orthonormal_frame(zz, xx)
+                    res.setdefault(name, []).append((angle(r[:, 2], poses[k, :3, 2]), angle(r[:, 0], poses[k, :3, 0])))
+        return " ".join(f"{n} {np.mean([a for a, _ in v]):.1f}/{np.mean([b for _, b in v]):.1f}" for n, v in res.items())
 
     score(args.model or "warm-start")
     if args.steps == 0:
@@ -157,6 +200,10 @@ def fit(args) -> None:
           f"(prob {hist[-1]['prob']:.4f} z {hist[-1]['z']:.3f} x {hist[-1]['x']:.3f})")
     report(msg)
     score(f"clouds {len(clouds)} steps {args.steps}{' fresh' if args.fresh else ''}")
+    if args.save:
+        from tiebot.nets.keypoint_train import save_checkpoint
+
+        save_checkpoint(args.save, net.cpu(), net_params, {"prototype": "kp_budget fit", "steps": args.steps})
 
 
 def oracle(args) -> None:
@@ -216,6 +263,8 @@ def main() -> None:
     f.add_argument("--net", help="JSON overrides of keypoints.net for --fresh")
     f.add_argument("--model", help="start from (and score) this checkpoint instead of the warm start")
     f.add_argument("--log", help="append the RESULT lines to this file")
+    f.add_argument("--save", help="write the trained checkpoint here")
+    f.add_argument("--variants", action="store_true", help="also score other decodings of the same outputs")
     o = sub.add_parser("oracle")
     o.add_argument("data")
     args = ap.parse_args()

@@ -39,6 +39,26 @@ def test_decode_uses_only_the_top_share_and_averages_axes_of_neighbours():
     t = np.radians(20) * np.sign(pts[:, 1])
     normal = np.c_[np.zeros(len(pts)), np.sin(t), -np.cos(t)]
     direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
-    kp = decode(pts, prob, normal, direction, KeypointDecodeParams(top_share=0.015, axis_radius=0.03))
-    assert np.linalg.norm(kp.poses[0, :3, 3] - target) < 0.01
-    assert np.degrees(np.arccos(-kp.poses[0, 2, 2])) == pytest.approx(0.0, abs=4.0)
+    for axes in ("ball", "top"):
+        kp = decode(pts, prob, normal, direction, KeypointDecodeParams(top_share=0.015, axes=axes, axis_power=1.0, axis_radius=0.03))
+        assert np.linalg.norm(kp.poses[0, :3, 3] - target) < 0.01
+        assert np.degrees(np.arccos(-kp.poses[0, 2, 2])) == pytest.approx(0.0, abs=4.0), axes
+
+
+def test_top_axes_ignore_another_layer_that_the_ball_reaches():
+    """A knot: a second layer 1 cm below the keypoint, its normal the other way up. The ball
+    around the keypoint takes both layers; the top points (geodesically near) take one."""
+    upper = _strip()
+    lower = upper + [0.0, 0.0, -0.01]
+    pts = np.r_[upper, lower]
+    target = np.array([0.7, 0.0, 0.0])
+    d = np.linalg.norm(pts - target, axis=1)
+    prob = np.tile(np.exp(-d**2 / (2 * 0.02**2))[:, None], (1, 5))
+    prob[len(upper):] *= 0.3  # the lower layer is geodesically far: low probability
+    normal = np.r_[np.tile([0, 0, -1.0], (len(upper), 1)), np.tile([0.8, 0, 0.6], (len(lower), 1))]
+    direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    top = decode(pts, prob, normal, direction, KeypointDecodeParams(top_share=0.01, axes="top"))
+    ball = decode(pts, prob, normal, direction, KeypointDecodeParams(top_share=0.01, axes="ball", axis_radius=0.03))
+    z_err = lambda kp: np.degrees(np.arccos(np.clip(-kp.poses[0, 2, 2], -1, 1)))  # noqa: E731
+    assert z_err(top) < 1.0
+    assert z_err(ball) > 20.0

@@ -8,7 +8,9 @@ from tiebot.cloth.template import make_tie
 from tiebot.config import Config
 from dataclasses import replace
 
-from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, match_controls, surface_samples
+from tiebot.perception.hand import HandMotion
+from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hand_grasp, match_controls,
+                                 surface_samples)
 
 
 @pytest.fixture(scope="module")
@@ -172,3 +174,50 @@ def test_a_tip_without_matches_follows_the_cloud(world):
         assert r.intersections == 0
     assert r.extra["cloud_controls"] > 0
     assert errors["with cloud"] < 0.5 * errors["matches"], errors
+
+
+def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
+    cfg, tpl, _, rest = world
+    hp = HFMParams().hand
+    tip = tpl.uv[:, 0] > 0.95
+    cloud = cloud_of(tpl, rest)
+    cloud_hidden = cloud[~tip[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
+    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    lift = [0.0, 0.0, 0.04]
+    held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud_hidden), [], hp)
+    assert set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0]) and tip[held].sum() >= tip.sum() - 1
+    np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # No hand seen in the next frame, the tip still hidden: held where it is.
+    lifted = rest.copy()
+    lifted[held] += lift
+    again, still = hand_grasp(lifted, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud_hidden), held, hp)
+    np.testing.assert_array_equal(again, held)
+    np.testing.assert_allclose(still, lifted[held])
+    # Seen cloth is never held: a hand beside the tip that the cloud sees takes nothing.
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud), [], hp)[0]) == 0
+    # The cloud sees the tip again (put down): let go.
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0, cloud), held, hp)[0]) == 0
+
+
+def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
+    """The hand lifts the tip 4 cm; the cloud cannot see it (hidden) and no match reaches it:
+    without the hand term the tip stays on the table, with it the tip follows the hand."""
+    _, tpl, sim, rest = world
+    tip = tpl.uv[:, 0] > 0.95
+    moved = rest.copy()
+    moved[tip] += [0.0, 0.0, 0.04]
+    face, bary = surface_samples(tpl, 3000, 0)
+    seen = ~tip[tpl.faces[face]].any(axis=1)
+    cloud = np.einsum("nk,nkd->nd", bary, moved[tpl.faces[face]])[seen]
+    body = np.nonzero(tpl.uv[:, 0] < 0.8)[0][::7]
+    matches = np.c_[np.zeros((len(body), 4)), rest[body], rest[body]]
+    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    frame = FrameInput(1, cloud, np.zeros((len(cloud), 3)), matches,
+                       HandMotion(hand0, hand0 + [0.0, 0.0, 0.04], cloud_of(tpl, rest)[seen]))
+    errors = {}
+    for name, sw in (("no hand", replace(METHODS["no_kp"], use_hand=False)), ("hand", METHODS["no_kp"])):
+        r = list(estimate(sim, tpl, [frame], rest, sw, HFMParams(settle_steps=60)))[0]
+        errors[name] = float(np.linalg.norm(r.positions[tip] - moved[tip], axis=1).mean())
+        assert r.intersections == 0
+    assert len(r.extra["held"]) > 0
+    assert errors["hand"] < 0.5 * errors["no hand"], errors

@@ -1,7 +1,8 @@
 """Stage mesh_sequence: one method over a segment, killed mid-run and resumed.
 
 The frames are made here: a flat tie sliding 1 cm per frame, its cloud and matches written
-out, so the test needs no rendering. The run is killed with SIGKILL (a real kill, in a child
+out, so the test needs no rendering; a hand over its narrow tip hides the tip from the cloud
+and carries it (the hand term's grasp is the loop's state, which a resumed run must restore). The run is killed with SIGKILL (a real kill, in a child
 process) after it has finished some frames; the rerun must keep those frames untouched, do
 the rest, and end with the same meshes as a run that was never killed.
 """
@@ -34,6 +35,7 @@ run_method(cfg, "flip-0", sys.argv[3], tpl, frames, start, None, Path(sys.argv[1
 def make_inputs(n=6):
     from tiebot.cloth.template import make_tie
     from tiebot.config import Config
+    from tiebot.perception.hand import HandMotion
     from tiebot.real2sim.hfm import FrameInput, surface_samples
 
     base = Config()
@@ -47,8 +49,11 @@ def make_inputs(n=6):
         prev, cur = start + [0.0, 0.01 * (t - 1), 0.0], start + [0.0, 0.01 * t, 0.0]
         p0 = np.einsum("nk,nkd->nd", bary, prev[tpl.faces[face]])[:300]
         matches = np.c_[np.zeros((300, 4)), p0, p0 + [0.0, 0.01, 0.0]]
-        cloud = np.einsum("nk,nkd->nd", bary, cur[tpl.faces[face]])
-        frames.append(FrameInput(t, cloud, np.full((len(cloud), 3), 0.5), matches))
+        hidden = (tpl.uv[tpl.faces[face], 0] > 0.93).any(axis=1)  # under the hand
+        cloud, cloud0 = (np.einsum("nk,nkd->nd", bary, x[tpl.faces[face]])[~hidden] for x in (cur, prev))
+        tip = prev[tpl.uv[:, 0] > 0.93] + [0.0, 0.0, 0.02]
+        hand = HandMotion(tip, tip + [0.0, 0.01, 0.0], cloud0)
+        frames.append(FrameInput(t, cloud, np.full((len(cloud), 3), 0.5), matches, hand))
     return cfg, tpl, frames, start
 
 
@@ -90,6 +95,9 @@ def test_a_killed_run_resumes_from_its_last_frame(tmp_path, method):
     for t in range(1, 7):  # and the result is the never-killed run's
         np.testing.assert_array_equal(read_ply(out / f"frame_{t:04d}.ply").vertices, read_ply(tmp_path / "ref" / f"frame_{t:04d}.ply").vertices)
     pd.testing.assert_series_equal(resumed.chamfer_m, ref.chamfer_m)
+    if method != "cpd":
+        assert (ref.held > 0).all()  # the hand held the tip in every frame, so resuming restored the grasp
+        pd.testing.assert_series_equal(resumed.held, ref.held)
     # No temporary files left behind by the kill.
     assert not [p for p in out.iterdir() if ".tmp" in p.name]
 

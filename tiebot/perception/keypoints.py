@@ -2,8 +2,11 @@
 
 Decoding follows TieBot's appendix: for each keypoint take the top ``top_share`` of points by
 predicted probability, renormalise their probabilities and take the weighted mean position;
-the keypoint's z axis (normal) and x axis (midline direction) average the predictions of the
-points around it, then are made orthonormal (y = z × x).
+the keypoint's z axis (normal) and x axis (midline direction) average the predictions of its
+neighbours, then are made orthonormal (y = z × x). The neighbours are, by default, those same
+top points weighted by p**16 (``axes: top``), or every point within ``axis_radius``
+(``axes: ball``): in a knot the ball reaches other layers (measured on Table 3's checkpoints:
+z / x 22.9° / 27.9° with the 3 cm ball, 19.6° / 22.7° with p**16; docs/keypoints.md).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
     """
     n, k = prob.shape
     top = max(1, int(round(params.top_share * n)))
-    tree = cKDTree(points)
+    tree = cKDTree(points) if params.axes == "ball" else None
     poses = np.tile(np.eye(4), (k, 1, 1))
     scores = np.zeros(k)
     for j in range(k):
@@ -52,9 +55,17 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         w = prob[idx, j].astype(np.float64)
         w = w / w.sum() if w.sum() > 0 else np.full(top, 1.0 / top)
         p = w @ points[idx]
-        near = tree.query_ball_point(p, params.axis_radius)
-        near = np.asarray(near if len(near) else idx, dtype=np.int64)
-        poses[j, :3, :3] = orthonormal_frame(normal[near].mean(0), direction[near].mean(0))
+        if params.axes == "top":
+            # The top points are the ones geodesically near the keypoint; a ball around p also
+            # takes points of other layers of a knot (docs/keypoints.md, "What limits it").
+            a = prob[idx, j].astype(np.float64) ** params.axis_power
+            a = a / a.sum() if a.sum() > 0 else np.full(top, 1.0 / top)
+            z, x = a @ normal[idx], a @ direction[idx]
+        else:
+            near = tree.query_ball_point(p, params.axis_radius)
+            near = np.asarray(near if len(near) else idx, dtype=np.int64)
+            z, x = normal[near].mean(0), direction[near].mean(0)
+        poses[j, :3, :3] = orthonormal_frame(z, x)
         poses[j, :3, 3] = p
         scores[j] = float(prob[idx, j].mean())
     return Keypoints(poses, scores)

@@ -12,6 +12,12 @@ For frame t, from the estimate Y_{t-1}:
   sampled (``cloud_controls``), and each pulls its nearest free vertex onto itself. A part
   that moves too fast for the flow (a hand-carried tip: no match survives) would otherwise be
   left behind for good;
+* **the hand** (``use_hand``, not in the paper): a part the hand carries is hidden by it, so
+  neither of the above reaches it. A vertex of Y_{t-1} that the cloud of t-1 does not see and
+  that lies within ``hand.hold_radius`` of the hand's points is *held*; it stays held, frame
+  after frame, until the cloud sees it again, and each frame it is pinned and moved by the
+  median 3-D motion of the hand points near it (:func:`hand_grasp`,
+  :mod:`tiebot.perception.hand`). The held set is the loop's only state from frame to frame;
 * **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
   reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
   the detected one; detections farther than ``keypoint_max_jump`` from Y_{t-1} are dropped,
@@ -47,7 +53,9 @@ from tiebot.cloth.keypoint_frames import keypoint_poses
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
 from tiebot.cloth.topology import count_self_intersections, self_intersections
+from tiebot.config import HandConfig as HandParams
 from tiebot.config import HFMConfig as HFMParams
+from tiebot.perception.hand import HandMotion
 
 
 @dataclass(frozen=True)
@@ -58,15 +66,16 @@ class Switches:
     use_keypoints: bool = True
     use_frames: bool = True
     use_cloud: bool = True  # pull the mesh toward cloud points it does not explain (see cloud_controls)
+    use_hand: bool = True  # move the cloth the hand holds out of view with the hand (see hand_grasp)
     gate_keypoints: bool = True  # estimate drops a detection whose region a match takes (hfm_step itself never gates)
     keep_topology: bool = True  # redo a fit with keypoints or cloud controls that adds self-intersections (see _guard)
 
 
 METHODS: dict[str, Switches] = {
     "ours": Switches(),
-    "no_fm": Switches(use_matches=False),  # keypoints and local frames only (and the cloud term)
-    "no_kp": Switches(use_keypoints=False, use_frames=False),  # local matches only (and the cloud term)
-    "no_lf": Switches(use_frames=False),  # local matches and keypoint positions (and the cloud term)
+    "no_fm": Switches(use_matches=False),  # keypoints and local frames only (and the cloud and hand terms)
+    "no_kp": Switches(use_keypoints=False, use_frames=False),  # local matches only (and the cloud and hand terms)
+    "no_lf": Switches(use_frames=False),  # local matches and keypoint positions (and the cloud and hand terms)
 }
 
 
@@ -176,6 +185,37 @@ def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, sampl
     return verts, targets[first]
 
 
+def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices the hand holds after frame t-1, and their targets (H, 3) for frame t.
+
+    Args:
+        mesh: Y_{t-1} (V, 3).
+        motion: the hand from t-1 to t (:func:`tiebot.perception.hand.hand_motion`).
+        held: vertices held after frame t-2 (the previous call's first output).
+        params: radii, m.
+
+    A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``)
+    and a hand point lies within ``hold_radius``; once held it stays held while unseen, also in
+    frames where the hand is not seen (then it stays where it is). Each moves by the median
+    motion of the hand points within ``motion_radius`` (all the hand's points if none is).
+    """
+    held = np.asarray(held, np.int64)
+    unseen = cKDTree(motion.cloth).query(mesh)[0] > params.seen_distance if len(motion.cloth) else np.ones(len(mesh), bool)
+    if motion.seen:
+        hand = cKDTree(motion.start)
+        held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
+    held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
+    if not len(held):
+        return held, np.zeros((0, 3))
+    if not motion.seen:
+        return held, mesh[held].copy()
+    step = motion.end - motion.start
+    fallback = np.median(step, axis=0)
+    near = hand.query_ball_point(mesh[held], params.motion_radius)
+    disp = np.stack([np.median(step[i], axis=0) if len(i) else fallback for i in near])
+    return held, mesh[held] + disp
+
+
 def gate_keypoints(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, matches: np.ndarray | None,
                    params: HFMParams) -> np.ndarray:
     """The detected keypoint ``poses`` (K, 4, 4), NaN where a match takes a vertex of the
@@ -214,11 +254,13 @@ def keypoint_goals(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, para
 
 def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: np.ndarray | None,
              keypoints: np.ndarray | None, switches: Switches, params: HFMParams,
-             cloud: np.ndarray | None = None, samples=None, cloud_drop: np.ndarray = ()) -> tuple[np.ndarray, int, int, np.ndarray]:
+             cloud: np.ndarray | None = None, samples=None, cloud_drop: np.ndarray = (),
+             hand: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int, int, np.ndarray]:
     """One frame: from ``previous`` (V, 3), pull the controls and key regions to their targets,
     settle while held, let go. Returns Y_t, the number of match controls and of keypoints used,
-    and the cloud control vertices (the cloud term needs ``cloud`` (N, 3) and ``samples``;
-    vertices in ``cloud_drop`` are never cloud controls)."""
+    and the cloud and hand control vertices (the cloud term needs ``cloud`` (N, 3) and
+    ``samples``; the hand term ``hand``, vertices and targets from :func:`hand_grasp`; vertices
+    in ``cloud_drop`` are neither)."""
     sim.set_positions(previous)
     sim.steps = 0  # each frame a function of its start alone: a resumed run repeats it exactly
     regions, centres, goals = ([], [], [])
@@ -229,14 +271,18 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     if switches.use_matches and matches is not None:
         verts, targets = match_controls(previous, matches, params, exclude=held)
     n_matches = len(verts)
-    cv = np.zeros(0, np.int64)
+    cv, ct = np.zeros(0, np.int64), np.zeros((0, 3))
+    if switches.use_hand and hand is not None and len(hand[0]):
+        # Cloth under a key region or a match is driven by those; the rest of what the hand holds follows the hand.
+        keep = ~np.isin(hand[0], np.r_[held, verts, np.asarray(cloud_drop, np.int64)])
+        cv, ct = np.asarray(hand[0], np.int64)[keep], np.asarray(hand[1], np.float64)[keep]
     if switches.use_cloud and cloud is not None and samples is not None:
-        cv, ct = cloud_controls(previous, cloud, tpl.faces, samples, exclude=np.r_[held, verts],
-                                count=params.cloud_controls, distance=params.cloud_distance,
-                                max_displacement=params.max_displacement)
-        keep = ~np.isin(cv, np.asarray(cloud_drop, np.int64))
-        cv, ct = cv[keep], ct[keep]
-        verts, targets = np.r_[verts, cv].astype(np.int64), np.r_[targets, ct]
+        v, t = cloud_controls(previous, cloud, tpl.faces, samples, exclude=np.r_[held, verts, cv],
+                              count=params.cloud_controls, distance=params.cloud_distance,
+                              max_displacement=params.max_displacement)
+        keep = ~np.isin(v, np.asarray(cloud_drop, np.int64))
+        cv, ct = np.r_[cv, v[keep]].astype(np.int64), np.r_[ct, t[keep]]
+    verts, targets = np.r_[verts, cv].astype(np.int64), np.r_[targets, ct]
     grasps, poses = [], []
     for region, c, g in zip(regions, centres, goals):
         grasps.append(sim.grasp(region, centre=c))
@@ -266,7 +312,8 @@ def _keypoints_at(near: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radiu
             if np.isfinite(poses[k]).all() and np.isin(tpl.grasp_region(int(kv), radius), near).any()]
 
 
-def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int, cloud=None, samples=None):
+def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int, cloud=None, samples=None,
+           hand=None):
     """``(fit, intersections, note)``: the fit ``first`` if it has no more self-intersections
     than ``prev`` (``base``); else the first fit that has none more of: without the cloud
     controls and keypoints at the new intersections, then without any cloud control, then also
@@ -275,7 +322,8 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
 
     Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
     (or a cloud control on the wrong layer) from pulling its region through a layer; dropping
-    only the keypoints at the intersections keeps the others' pull."""
+    only the keypoints at the intersections keeps the others' pull. The hand's controls count
+    as cloud controls here (both pull single vertices onto points no match vouches for)."""
     pairs = self_intersections(first[0], tpl.faces)
     if len(pairs) <= base:
         return first, len(pairs), ""
@@ -292,7 +340,7 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
         parts = (["cloud controls there"] if cloud_there else []) + ([f"keypoints {named}"] if dropped else [])
         fallbacks.append((" and ".join(parts) + " dropped", switches, kept, near))
     if cloud_used:
-        switches = replace(switches, use_cloud=False)
+        switches = replace(switches, use_cloud=False, use_hand=False)
         fallbacks.append(("cloud" + (f", keypoints {named}" if dropped else "") + " dropped", switches, kept, ()))
     lead = "cloud, " if cloud_used else ""
     if kp is not None:
@@ -303,7 +351,7 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
             fallbacks.append((f"{lead}keypoints dropped", replace(switches, use_keypoints=False, use_frames=False), None, ()))
     best, best_n, note = first, len(pairs), "kept"
     for name, sw, poses, drop in fallbacks:
-        cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop)
+        cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop, hand=hand)
         n = count_self_intersections(cand[0], tpl.faces)
         if n < best_n:
             best, best_n, note = cand, n, name
@@ -336,17 +384,19 @@ def measure(tpl: ClothTemplate, index: int, positions: np.ndarray, cloud: np.nda
 
 @dataclass
 class FrameInput:
-    """What HFM sees of frame t: the segmented cloud (N, 3) m and colours (N, 3) in [0, 1], and
-    the matches (M, 10) from frame t-1 to t (None for frame 0 or where there are none)."""
+    """What HFM sees of frame t: the segmented cloud (N, 3) m and colours (N, 3) in [0, 1], the
+    matches (M, 10) from frame t-1 to t (None for frame 0 or where there are none), and the
+    hand's motion from t-1 to t (None: not known, e.g. frame 0)."""
 
     index: int
     points: np.ndarray
     colours: np.ndarray
     matches: np.ndarray | None
+    hand: HandMotion | None = None
 
 
 def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switches: Switches, params: HFMParams,
-             detect=None, retrain=None, samples=None, retrains_done: int = 0):
+             detect=None, retrain=None, samples=None, retrains_done: int = 0, held: np.ndarray = ()):
     """Fit the mesh to each of ``frames`` (:class:`FrameInput`) in turn, from ``start`` (V, 3),
     the estimate of the frame before the first. Yields a :class:`StepResult` per frame.
 
@@ -355,16 +405,23 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         retrain: ``f(mesh)``: retrain the detector near ``mesh`` (V, 3) (warm start); the next
             ``detect`` uses it. ``None``: never retrain.
         retrains_done: retrains already spent (a resumed run keeps its budget).
+        held: vertices the hand holds at ``start`` (:func:`hand_grasp`; a resumed run or the
+            next segment passes the last result's ``extra["held"]``).
     """
     samples = samples if samples is not None else surface_samples(tpl, 4000)
     prev = np.asarray(start, np.float64)
     prev_n = count_self_intersections(prev, tpl.faces)
     retrains = retrains_done
     uses_kp = switches.use_keypoints and detect is not None
+    held = np.asarray(held, np.int64)
     for f in frames:
         t0 = time.perf_counter()
         cloud = np.asarray(f.points, np.float64)
         flags = []
+        hand = None
+        if switches.use_hand and f.hand is not None:
+            held, targets = hand_grasp(prev, f.hand, held, params.hand)
+            hand = (held, targets)
 
         def fit():
             """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
@@ -373,9 +430,9 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
                 kp = gate_keypoints(prev, tpl, kp, f.matches, params)
-            y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples)
+            y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples, hand=hand)
             if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
-                y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples)
+                y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples, hand)
                 return (*y, n, note)
             return (*y, None, "")
 
@@ -397,5 +454,6 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         res.extra["retrains"] = retrains
         res.extra["guard"] = note
         res.extra["cloud_controls"] = len(cloud_verts)
+        res.extra["held"] = held.tolist()
         yield res
         prev, prev_n = res.positions, res.intersections

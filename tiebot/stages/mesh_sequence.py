@@ -37,6 +37,8 @@ from tiebot.io.atomic import write_text
 from tiebot.io.mesh import MeshData, read_ply, write_ply
 from tiebot.io.recording import Frame, RecordingError, RecordingWriter, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
+from tiebot.perception.flow import TwoWayFlow
+from tiebot.perception.hand import hand_motion
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, cpd_step, estimate, measure, surface_samples
 
@@ -72,10 +74,11 @@ def code_digest() -> str:
 
     from tiebot.cloth import keypoint_frames, sim, template, topology
     from tiebot.nets import keypoint_train, pointnet2
-    from tiebot.perception import keypoints
+    from tiebot.perception import flow, hand, keypoints
     from tiebot.real2sim import hfm, keypoint_data, keypoint_retrain
 
-    mods = (hfm, sim, template, topology, keypoint_frames, keypoints, keypoint_retrain, keypoint_data, pointnet2, keypoint_train)
+    mods = (hfm, sim, template, topology, keypoint_frames, keypoints, hand, flow, keypoint_retrain, keypoint_data, pointnet2,
+            keypoint_train)
     h = hashlib.sha256()
     for m in (*mods, sys.modules[__name__]):
         h.update(Path(inspect.getfile(m)).read_bytes())
@@ -119,7 +122,7 @@ class _Detector:
 
 
 def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: list[FrameInput], start: np.ndarray,
-               start_detector: Path | None, out: Path, trainer_factory, depends: str) -> pd.DataFrame:
+               start_detector: Path | None, out: Path, trainer_factory, depends: str, start_held: list[int] = ()) -> pd.DataFrame:
     """One method over the segment's frames, resuming where a killed run stopped."""
     params = hfm_params(cfg, key)
     progress_path = out / "progress.json"
@@ -135,6 +138,7 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     prev = start if not done else _load_mesh(out / f"frame_{done[-1]['frame']:04d}.ply", tpl)
+    held = start_held if not done else done[-1].get("held", [])
     todo = [f for f in frames if f.index > (done[-1]["frame"] if done else -1)]
     detector = None
     if start_detector is not None:
@@ -163,15 +167,17 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
         stream = estimate(sim, tpl, todo, prev, METHODS[method], params,
                           detect=detector.detect if detector else None,
                           retrain=detector.retrain if detector and method in cfg.mesh_sequence.retrain_methods else None,
-                          samples=samples, retrains_done=len(detector.events) if detector else 0)
+                          samples=samples, retrains_done=len(detector.events) if detector else 0, held=held)
     rows = list(done)
     for r in tqdm(stream, total=len(todo), desc=f"{key} {method}", leave=False):
         write_ply(out / f"frame_{r.index:04d}.ply", MeshData(r.positions.astype(np.float64), tpl.faces, uv=tpl.uv))
         rows.append({"frame": r.index, "chamfer_m": round(r.chamfer, 6), "chamfer_mesh_to_cloud_m": round(r.chamfer_mesh_to_cloud, 6),
                      "intersections": r.intersections, "controls": r.controls, "keypoints_used": r.keypoints_used,
-                     "retrained": r.retrained, "guard": r.extra.get("guard", ""), "cloud_controls": r.extra.get("cloud_controls", 0), "seconds": round(r.seconds, 3), "flag": r.flag})
+                     "retrained": r.retrained, "guard": r.extra.get("guard", ""), "cloud_controls": r.extra.get("cloud_controls", 0), "held": r.extra.get("held", []), "seconds": round(r.seconds, 3), "flag": r.flag})
         write_text(progress_path, json.dumps({"digest": digest, "rows": rows}) + "\n")
-    table = pd.DataFrame(rows)
+    # The hand's grasp is the loop's state: the next segment starts from it (like last.ply).
+    write_text(out / "held.json", json.dumps(rows[-1].get("held", []) if rows else list(start_held)) + "\n")
+    table = pd.DataFrame([{**r, "held": len(r.get("held", []))} for r in rows])  # frames.csv: how many vertices the hand holds
     write_text(out / "frames.csv", table.to_csv(index=False))
     last = out / f"frame_{rows[-1]['frame']:04d}.ply" if rows else None
     write_ply(out / "last.ply", MeshData(_load_mesh(last, tpl) if last else start, tpl.faces, uv=tpl.uv))
@@ -189,12 +195,17 @@ def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path):
     if len(seg) != len(mt):
         raise RecordingError(f"{match_path}: {len(mt)} frames, {seg_path} has {len(seg)}")
     span = segment_frames(seg.phases, len(seg), spec.index, seg_path)
-    frames = []
+    frames, flow = [], TwoWayFlow()
+    hp = hfm_params(cfg, key).hand
     for t in span:
         f = seg.frames[t]
         if f.points is None or f.point_colors is None:
             raise RecordingError(f"{seg_path}: topic '/tie/points', frame {t}: no segmented cloud")
-        frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches))
+        try:
+            hand = hand_motion(seg.calibration, seg.frames[t - 1], f, hp, flow) if t > 0 else None
+        except ValueError as e:
+            raise RecordingError(f"{seg_path}: {e}") from e
+        frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches, hand))
     return seg, span, frames
 
 
@@ -219,6 +230,8 @@ def method_job(cfg: Config, key: str, method: str, segment_dir: Path, match_dir:
         return trainer
 
     start = _load_mesh(prev_dir / ("initial.ply" if k == 0 else f"{method}/last.ply"), tpl)
+    held_path = prev_dir / method / "held.json"
+    start_held = json.loads(held_path.read_text()) if k > 0 and held_path.is_file() else []
     start_detector = None
     if method != "cpd" and METHODS[method].use_keypoints:
         start_detector = Path(model_dir) / "initial.pt" if k == 0 else prev_dir / method / "detector.pt"
@@ -226,9 +239,10 @@ def method_job(cfg: Config, key: str, method: str, segment_dir: Path, match_dir:
             raise FileNotFoundError(f"{start_detector}: not found (run `dvc repro keypoints` / the previous segment)")
     depends = [_digest(start.round(7).tolist()), _file_digest(start_detector), cfg.seed, cfg.sim.model_dump(),
                cfg.tie_material.model_dump(), cfg.keypoints.model_dump(), cfg.mesh_sequence.cpd.model_dump() if method == "cpd" else None,
-               span.start, span.stop]
+               span.start, span.stop, start_held]
     try:
-        table = run_method(cfg, key, method, tpl, frames, start, start_detector, case_dir / key / method, trainer_factory, _digest(depends))
+        table = run_method(cfg, key, method, tpl, frames, start, start_detector, case_dir / key / method, trainer_factory, _digest(depends),
+                           start_held)
     finally:
         if trainer is not None:
             trainer.close()

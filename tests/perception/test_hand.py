@@ -1,0 +1,57 @@
+"""The hand between two frames (tiebot.perception.hand) on a synthetic overhead view.
+
+A camera 1 m above the table looks straight down; the table and a strip of cloth lie at z = 0,
+and a textured "hand" 5 cm above the table moves 8 px (≈ 1.45 cm at that depth) to the right
+between the frames. The hand's points, their height and their motion are known.
+"""
+
+import numpy as np
+import pytest
+
+from tiebot.config import HandConfig
+from tiebot.io.recording import Calibration, Frame
+from tiebot.perception.hand import hand_motion
+from tiebot.render.camera import PinholeCamera, look_at
+
+W, H, F = 640, 480, 525.0
+K = np.array([[F, 0, 319.5], [0, F, 239.5], [0, 0, 1.0]])
+POSE = look_at([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+HAND_ROWS, HAND_COLS, SHIFT = slice(180, 260), slice(300, 380), 8
+
+
+def _frame(index: int, hand_at: int | None, rng_seed: int = 0) -> Frame:
+    rng = np.random.default_rng(rng_seed)
+    table = rng.integers(0, 255, (H, W), dtype=np.uint8)  # textured, so the flow has something to hold
+    hand_tex = np.random.default_rng(1).integers(0, 255, (80, 80), dtype=np.uint8)
+    grey, depth = table.copy(), np.full((H, W), 1.0, np.float32)
+    mask = np.zeros((H, W), bool)
+    mask[270:290, 100:540] = True  # the cloth: a strip on the table, beside the hand
+    if hand_at is not None:
+        cols = slice(HAND_COLS.start + hand_at, HAND_COLS.stop + hand_at)
+        grey[HAND_ROWS, cols], depth[HAND_ROWS, cols] = hand_tex, 0.95
+    cam = PinholeCamera(K, W, H, POSE)
+    cloth, _ = cam.backproject(depth, mask=mask)
+    return Frame(index, 0, np.repeat(grey[:, :, None], 3, axis=2), depth, camera_pose=POSE, mask=mask,
+                 points=cloth.astype(np.float32))
+
+
+def test_the_hand_points_and_their_motion():
+    calib = Calibration(K, W, H)
+    m = hand_motion(calib, _frame(0, 0), _frame(1, SHIFT), HandConfig())
+    assert m.seen and len(m.start) > 1000
+    np.testing.assert_allclose(m.start[:, 2], 0.05, atol=1e-3)  # 5 cm above the table
+    step = np.median(m.end - m.start, axis=0)
+    assert np.linalg.norm(step) == pytest.approx(SHIFT / F * 0.95, rel=0.15)
+    assert abs(step[2]) < 2e-3  # moved sideways, not up
+    assert len(m.cloth) == 20 * 440  # the cloud of frame t-1, passed on
+
+
+def test_no_hand_and_a_missing_mask():
+    calib = Calibration(K, W, H)
+    assert not hand_motion(calib, _frame(0, None), _frame(1, None), HandConfig()).seen
+    far = HandConfig(reach=0.01)  # the hand farther from the cloth than reach: not the hand
+    assert not hand_motion(calib, _frame(0, 0), _frame(1, SHIFT), far).seen
+    bad = _frame(1, SHIFT)
+    bad.mask = None
+    with pytest.raises(ValueError, match="frame 1"):
+        hand_motion(calib, _frame(0, 0), bad, HandConfig())

@@ -1,0 +1,77 @@
+"""The demonstrator's hand between two frames: its 3-D points and where they moved.
+
+A hand that carries a part of the cloth hides it: neither the matches nor the cloud reach that
+part, so Real2Sim would leave it behind (docs/real2sim.md, "Where it still fails"). What the
+camera does see is the hand itself. Its pixels are the ones the segmentation did not take as
+cloth, standing more than ``min_height`` above the table (the recording's world frame has the
+table at z = 0) and within ``reach`` of the cloth; DIS optical flow (checked both ways, as the
+matches are) carries them to the next frame and depth lifts both ends to 3-D.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from tiebot.config import HandConfig
+from tiebot.io.recording import Calibration, Frame
+from tiebot.perception.flow import TwoWayFlow, grey
+from tiebot.perception.match import lift
+from tiebot.render.camera import PinholeCamera
+
+
+@dataclass
+class HandMotion:
+    """The hand from frame t-1 to t: points ``start`` (H, 3) m of frame t-1 and the same points
+    ``end`` (H, 3) in frame t (H may be 0: no hand seen), and ``cloth`` (N, 3), the segmented
+    cloud of frame t-1 (what of the cloth was seen while the hand was there)."""
+
+    start: np.ndarray
+    end: np.ndarray
+    cloth: np.ndarray
+
+    @property
+    def seen(self) -> bool:
+        return len(self.start) > 0
+
+
+def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandConfig, flow: TwoWayFlow | None = None) -> HandMotion:
+    """The hand's points in ``before`` and where the flow carries them in ``after``.
+
+    Args:
+        calib: the recording's intrinsics.
+        before, after: consecutive frames with colour, depth, cloth mask and segmented cloud.
+        params: heights and distances, m.
+        flow: a flow object to reuse (one is made otherwise).
+
+    Raises:
+        ValueError: a frame lacks its cloth mask or segmented cloud (names the frame).
+    """
+    for f in (before, after):
+        if f.mask is None or f.points is None:
+            raise ValueError(f"frame {f.index}: no cloth mask or segmented cloud (run the segment stage)")
+    cloth = np.asarray(before.points, np.float64)
+    none = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloth)
+    cam0, cam1 = (PinholeCamera(np.asarray(calib.K, float), calib.width, calib.height,
+                                f.camera_pose if f.camera_pose is not None else np.eye(4)) for f in (before, after))
+    pts, rc = cam0.backproject(before.depth, mask=~before.mask)
+    keep = (pts[:, 2] > params.min_height) & (pts[:, 2] < params.max_height)
+    pts, rc = pts[keep], rc[keep]
+    if len(pts) < params.min_points or len(cloth) == 0:
+        return none
+    near = cKDTree(cloth).query(pts, distance_upper_bound=params.reach)[0] < params.reach
+    pts, rc = pts[near], rc[near]
+    if len(pts) < params.min_points:
+        return none
+    flow = flow or TwoWayFlow()
+    p1, err = flow.follow(grey(before.color), grey(after.color), rc[:, ::-1].astype(np.float32))
+    ok = np.isfinite(err) & (err < params.flow_check)
+    x0, x1 = pts[ok], lift(cam1, p1[ok], after.depth)
+    ok = np.isfinite(x1).all(axis=1)
+    x0, x1 = x0[ok], x1[ok]
+    ok = np.linalg.norm(x1 - x0, axis=1) < params.max_step  # a flow jump onto the background
+    if ok.sum() < params.min_points:
+        return none
+    return HandMotion(x0[ok], x1[ok], cloth)
