@@ -48,7 +48,8 @@ def main() -> None:
     used_err, prior_err, all_err, counts = [], [], [], []
     for f in frames:
         prev = _load_mesh(start if f.index == span.start else case_dir / key / method / f"frame_{f.index - 1:04d}.ply", tpl)
-        kp = det.predict(f.points, f.colours)[0].poses
+        decoded = det.predict(f.points, f.colours)[0]
+        kp = decoded.poses
         true = true_keypoint_poses(ttpl, truth.frames[f.index].mesh_gt[0], tpl.uv[tpl.keypoints])
         gated = gate_keypoints(prev, tpl, kp, f.matches, params) if METHOD_USES_MATCHES[method] else kp
         ok = np.isfinite(gated).all(axis=(1, 2)) & (np.linalg.norm(kp[:, :3, 3] - prev[tpl.keypoints], axis=1) <= params.keypoint_max_jump)
@@ -56,9 +57,9 @@ def main() -> None:
         all_err.append(e["position"])
         counts.append(int(ok.sum()))
         for k in np.nonzero(ok)[0]:
-            used_err.append((f.index, k, e["position"][k], e["z"][k], e["x"][k]))
+            used_err.append((f.index, k, e["position"][k], e["z"][k], e["x"][k], decoded.scores[k]))
             prior_err.append((e_prior["position"][k], e_prior["z"][k], e_prior["x"][k]))
-    u, p = np.array(used_err).reshape(-1, 5), np.array(prior_err).reshape(-1, 3)
+    u, p = np.array(used_err).reshape(-1, 6), np.array(prior_err).reshape(-1, 3)
     print(f"RESULT {key} {method}: {len(frames)} frames, detections used {len(u)} of {5 * len(frames)} "
           f"(per frame {counts}); all detections' position error mean {np.concatenate(all_err).mean():.4f} m")
     if len(u):
@@ -67,8 +68,17 @@ def main() -> None:
               f"z {u[:, 3].mean():.1f} deg, x {u[:, 4].mean():.1f} deg | Y_(t-1)'s own keypoints there: position mean "
               f"{p[:, 0].mean():.4f} / median {np.median(p[:, 0]):.4f} m, z {p[:, 1].mean():.1f}, x {p[:, 2].mean():.1f} | "
               f"detection nearer the truth than Y_(t-1) in {100 * better:.0f} %")
-        print("RESULT per used detection (frame, keypoint, pos m, detected - prior m):",
-              [(int(a), int(b), round(c, 3), round(c - q, 3)) for (a, b, c, _, _), (q, _, _) in zip(u, p)])
+        print("RESULT per used detection (frame, keypoint, pos m, detected - prior m, score):",
+              [(int(a), int(b), round(float(c), 3), round(float(c - q), 3), round(float(sc), 3)) for (a, b, c, _, _, sc), (q, _, _) in zip(u, p)])
+        gain = u[:, 2] - p[:, 0]
+        if len(u) > 2:
+            print(f"RESULT Spearman(score, detected - prior) = {pd_spearman(u[:, 5], gain):.2f} (negative: confident detections help)")
+
+
+def pd_spearman(a, b) -> float:
+    from scipy.stats import spearmanr
+
+    return float(spearmanr(a, b).statistic)
 
 
 METHOD_USES_MATCHES = {"ours": True, "no_lf": True, "no_fm": False}
