@@ -3,6 +3,8 @@
     python benchmarks/hfm_speed.py --save-inputs flip.npz            # on a full install (recordings)
     python benchmarks/hfm_speed.py --inputs flip.npz --device cuda   # anywhere with warp/newton/torch
 
+On the `device` machines (no Warp, Newton, OpenCV or MCAP there): scripts/device/bundle.sh.
+
 The inputs are a case's segmented clouds, matches, first mesh (``data/mesh/<case>/align``) and
 the initial detector's keypoints per frame (detected once, so the timing is the HFM step: the
 detector's own cost is in benchmarks/pointnet2_ops.py). No retrain (it needs PyBullet). Ours
