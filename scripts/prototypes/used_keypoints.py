@@ -56,10 +56,14 @@ def main() -> None:
         e, e_prior = pose_errors(kp, true), pose_errors(keypoint_poses(prev, tpl.faces, tpl.uv, tpl.keypoints), true)
         all_err.append(e["position"])
         counts.append(int(ok.sum()))
+        from scipy.spatial import cKDTree
+
+        near_cloud = cKDTree(f.points).query(prev)[0] <= 0.01  # Y_(t-1)'s vertices that X_t sees
         for k in np.nonzero(ok)[0]:
-            used_err.append((f.index, k, e["position"][k], e["z"][k], e["x"][k], decoded.scores[k]))
+            region = tpl.grasp_region(int(tpl.keypoints[k]), params.keypoint_radius)
+            used_err.append((f.index, k, e["position"][k], e["z"][k], e["x"][k], decoded.scores[k], near_cloud[region].mean()))
             prior_err.append((e_prior["position"][k], e_prior["z"][k], e_prior["x"][k]))
-    u, p = np.array(used_err).reshape(-1, 6), np.array(prior_err).reshape(-1, 3)
+    u, p = np.array(used_err).reshape(-1, 7), np.array(prior_err).reshape(-1, 3)
     print(f"RESULT {key} {method}: {len(frames)} frames, detections used {len(u)} of {5 * len(frames)} "
           f"(per frame {counts}); all detections' position error mean {np.concatenate(all_err).mean():.4f} m")
     if len(u):
@@ -68,8 +72,9 @@ def main() -> None:
               f"z {u[:, 3].mean():.1f} deg, x {u[:, 4].mean():.1f} deg | Y_(t-1)'s own keypoints there: position mean "
               f"{p[:, 0].mean():.4f} / median {np.median(p[:, 0]):.4f} m, z {p[:, 1].mean():.1f}, x {p[:, 2].mean():.1f} | "
               f"detection nearer the truth than Y_(t-1) in {100 * better:.0f} %")
-        print("RESULT per used detection (frame, keypoint, pos m, detected - prior m, score):",
-              [(int(a), int(b), round(float(c), 3), round(float(c - q), 3), round(float(sc), 3)) for (a, b, c, _, _, sc), (q, _, _) in zip(u, p)])
+        print("RESULT per used detection (frame, keypoint, pos m, detected - prior m, score, seen share of the region in X_t):",
+              [(int(a), int(b), round(float(c), 3), round(float(c - q), 3), round(float(sc), 3), round(float(sn), 2))
+               for (a, b, c, _, _, sc, sn), (q, _, _) in zip(u, p)])
         gain = u[:, 2] - p[:, 0]
         if len(u) > 2:
             print(f"RESULT Spearman(score, detected - prior) = {pd_spearman(u[:, 5], gain):.2f} (negative: confident detections help)")

@@ -187,12 +187,15 @@ def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
     held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud_hidden), [], hp)
     assert set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0]) and tip[held].sum() >= tip.sum() - 1
     np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
-    # No hand seen in the next frame, the tip still hidden: held where it is.
+    # The hand still in view in the next frame, the tip still hidden: still held, and it follows.
     lifted = rest.copy()
     lifted[held] += lift
-    again, still = hand_grasp(lifted, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud_hidden), held, hp)
+    again, still = hand_grasp(lifted, HandMotion(hand0 + lift, hand0 + 2 * np.array(lift), cloud_hidden), held, hp)
     np.testing.assert_array_equal(again, held)
-    np.testing.assert_allclose(still, lifted[held])
+    np.testing.assert_allclose(still - lifted[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # No hand in view: let go (nothing vouches for where Y_{t-1} has the hidden tip).
+    gone, none = hand_grasp(lifted, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud_hidden), held, hp)
+    assert len(gone) == 0 and none.shape == (0, 3)
     # Seen cloth is never held: a hand beside the tip that the cloud sees takes nothing.
     assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud), [], hp)[0]) == 0
     # The cloud sees the tip again (put down): let go.

@@ -195,20 +195,23 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         params: radii, m.
 
     A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``)
-    and a hand point lies within ``hold_radius``; once held it stays held while unseen, also in
-    frames where the hand is not seen (then it stays where it is). Each moves by the median
-    motion of the hand points within ``motion_radius`` (all the hand's points if none is).
+    and a hand point lies within ``hold_radius``; once held it stays held while unseen and while
+    the hand is in view. Each moves by the median motion of the hand points within
+    ``motion_radius`` (all the hand's points if none is). A frame with no hand in view lets go
+    of everything: a vertex held then would be pinned where Y_{t-1} has it with nothing to
+    vouch for that, and in the knot the vertices held so were mostly ones the estimate had
+    misplaced (unseen *because* misplaced: 15–34 cm from the truth, pinned while the truth
+    moved 1–8 cm a frame; docs/real2sim.md).
     """
     held = np.asarray(held, np.int64)
+    if not motion.seen:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
     unseen = cKDTree(motion.cloth).query(mesh)[0] > params.seen_distance if len(motion.cloth) else np.ones(len(mesh), bool)
-    if motion.seen:
-        hand = cKDTree(motion.start)
-        held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
+    hand = cKDTree(motion.start)
+    held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
     if not len(held):
         return held, np.zeros((0, 3))
-    if not motion.seen:
-        return held, mesh[held].copy()
     step = motion.end - motion.start
     fallback = np.median(step, axis=0)
     near = hand.query_ball_point(mesh[held], params.motion_radius)

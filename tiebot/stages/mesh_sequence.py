@@ -184,8 +184,9 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
     return table
 
 
-def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path):
-    """The segment's recording, span and :class:`FrameInput` list, checked."""
+def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path, hands: bool = True):
+    """The segment's recording, span and :class:`FrameInput` list, checked. ``hands=False``
+    leaves out the hand's motion (seconds a frame), for a caller that does not use it."""
     spec = cfg.mesh_sequence.segments[key]
     seg_path, match_path = Path(segment_dir) / f"{spec.case}.mcap", Path(match_dir) / f"{spec.case}.mcap"
     for p in (seg_path, match_path):
@@ -202,7 +203,7 @@ def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path):
         if f.points is None or f.point_colors is None:
             raise RecordingError(f"{seg_path}: topic '/tie/points', frame {t}: no segmented cloud")
         try:
-            hand = hand_motion(seg.calibration, seg.frames[t - 1], f, hp, flow) if t > 0 else None
+            hand = hand_motion(seg.calibration, seg.frames[t - 1], f, hp, flow) if t > 0 and hands else None
         except ValueError as e:
             raise RecordingError(f"{seg_path}: {e}") from e
         frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches, hand))
@@ -214,7 +215,7 @@ def method_job(cfg: Config, key: str, method: str, segment_dir: Path, match_dir:
     (A top-level function: the methods of a segment run in parallel processes.)"""
     spec = cfg.mesh_sequence.segments[key]
     case, k = spec.case, spec.index
-    seg, span, frames = _inputs(cfg, key, segment_dir, match_dir)
+    seg, span, frames = _inputs(cfg, key, segment_dir, match_dir, hands=method != "cpd" and METHODS[method].use_hand)
     case_dir = Path(mesh_dir) / case
     tpl = load_template(case_dir / "align" / "template.ply")
     prev_dir = case_dir / "align" if k == 0 else case_dir / spec.prev
@@ -269,7 +270,7 @@ def run(cfg: Config, key: str, segment_dir: Path = Path("data/segment"), match_d
     if key not in ms.segments:
         raise KeyError(f"segment {key!r} is not in params mesh_sequence.segments ({sorted(ms.segments)})")
     spec = ms.segments[key]
-    seg, span, _ = _inputs(cfg, key, segment_dir, match_dir)
+    seg, span, _ = _inputs(cfg, key, segment_dir, match_dir, hands=False)
     args = (segment_dir, match_dir, model_dir, mesh_dir)
     summary = {"case": spec.case, "segment": spec.index, "frames": [span.start, span.stop - 1], "methods": {}}
     if ms.workers > 1 and len(ms.methods) > 1:
