@@ -11,7 +11,8 @@ Variants:
     hand_near_only: a held vertex is let go once no hand point is within ``motion_radius``
         (also when the hand is not seen), instead of staying pinned or following the whole
         hand's median motion.
-    hand_unseen_release: as hand_near_only, only in frames with no hand in view.
+    hand_unseen_release: as hand_near_only, only in frames with no hand in view (the
+        pipeline's behaviour since 5a1c802, so now the same as no variant).
     hand_far_release: as hand_near_only, only in frames with the hand in view.
     hand_new_grasps: a vertex is newly held only if the cloud saw it the frame before (it just
         went out of sight by the hand); one long unseen is where the estimate is wrong, and
@@ -27,6 +28,39 @@ from pathlib import Path
 import numpy as np
 
 
+def logger(path: Path | None):
+    """``log(msg)``: print, and append to ``path`` if given."""
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+        if path:
+            with open(path, "a") as fh:
+                fh.write(msg + "\n")
+    return log
+
+
+def segment_start(key: str, method: str) -> dict:
+    """What a replay of segment ``key`` for ``method`` starts from, as Table 2's run did: the
+    config, template, truth, the segment's inputs, and the previous segment's last mesh and grasp
+    (``prev_dir`` holds its detector)."""
+    from tiebot.cloth.template import load_template
+    from tiebot.config import load
+    from tiebot.eval.truth import demo_template
+    from tiebot.io.recording import read_recording
+    from tiebot.stages.mesh_sequence import _inputs, _load_mesh, hfm_params
+
+    cfg = load("params.yaml")
+    spec = cfg.mesh_sequence.segments[key]
+    case_dir = Path("data/mesh") / spec.case
+    tpl = load_template(case_dir / "align" / "template.ply")
+    truth = read_recording(f"data/demo/{spec.case}.mcap")
+    seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"))
+    prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{method}")
+    return {"cfg": cfg, "spec": spec, "params": hfm_params(cfg, key), "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
+            "seg": seg, "frames": frames, "prev_dir": prev_dir,
+            "start": _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl),
+            "held": json.loads((prev_dir / "held.json").read_text()) if spec.index else []}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("key")
@@ -38,15 +72,10 @@ def main() -> None:
     import pandas as pd
 
     from tiebot.cloth.sim import ClothSim
-    from tiebot.cloth.template import load_template
-    from tiebot.config import load
     from tiebot.eval.mesh_error import same_crossings, vertex_error
-    from tiebot.eval.truth import demo_template
-    from tiebot.io.recording import read_recording
     from tiebot.nets.keypoint_train import load_checkpoint
     from tiebot.perception.keypoints import KeypointDetector
     from tiebot.real2sim import hfm
-    from tiebot.stages.mesh_sequence import _inputs, _load_mesh, hfm_params
 
     if a.variant == "guard_keeps_hand":
         step = hfm.hfm_step
@@ -101,22 +130,10 @@ def main() -> None:
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
-    def log(msg: str) -> None:
-        print(msg, flush=True)
-        if a.log:
-            with open(a.log, "a") as fh:
-                fh.write(msg + "\n")
-
-    cfg = load("params.yaml")
-    spec, params = cfg.mesh_sequence.segments[a.key], hfm_params(cfg, a.key)
-    case_dir = Path("data/mesh") / spec.case
-    tpl = load_template(case_dir / "align" / "template.ply")
-    truth = read_recording(f"data/demo/{spec.case}.mcap")
-    ttpl = demo_template(cfg, truth)
-    _, _, frames = _inputs(cfg, a.key, Path("data/segment"), Path("data/match"))
-    prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{a.method}")
-    start = _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl)
-    held = json.loads((prev_dir / "held.json").read_text()) if spec.index else []
+    log = logger(a.log)
+    st = segment_start(a.key, a.method)
+    cfg, spec, params, tpl, truth, ttpl, frames, start, held, prev_dir = (
+        st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held", "prev_dir"))
     detect = None
     if hfm.METHODS[a.method].use_keypoints:
         net, _, _ = load_checkpoint(Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt")

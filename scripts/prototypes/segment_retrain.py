@@ -15,7 +15,7 @@ and compares the per-frame error with the stored run's.
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import time
 from pathlib import Path
 
@@ -33,35 +33,21 @@ def main() -> None:
     import pandas as pd
 
     from tiebot.cloth.sim import ClothSim
-    from tiebot.cloth.template import load_template
-    from tiebot.config import load
     from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
     from tiebot.eval.mesh_error import same_crossings, vertex_error
-    from tiebot.eval.truth import demo_template
-    from tiebot.io.recording import read_recording
     from tiebot.nets.keypoint_train import load_checkpoint
     from tiebot.perception.keypoints import KeypointDetector
     from tiebot.real2sim.hfm import METHODS, estimate, surface_samples
     from tiebot.real2sim.keypoint_retrain import KeypointTrainer
     from tiebot.stages.keypoints import recording_camera
-    from tiebot.stages.mesh_sequence import _inputs, _load_mesh, hfm_params
 
-    def log(msg: str) -> None:
-        print(msg, flush=True)
-        if a.log:
-            with open(a.log, "a") as fh:
-                fh.write(msg + "\n")
+    sys.path.insert(0, str(Path(__file__).parent))
+    from replay_segment import logger, segment_start
 
-    cfg = load("params.yaml")
-    spec, params = cfg.mesh_sequence.segments[a.key], hfm_params(cfg, a.key)
-    case_dir = Path("data/mesh") / spec.case
-    tpl = load_template(case_dir / "align" / "template.ply")
-    truth = read_recording(f"data/demo/{spec.case}.mcap")
-    ttpl = demo_template(cfg, truth)
-    seg, span, frames = _inputs(cfg, a.key, Path("data/segment"), Path("data/match"))
-    prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{a.method}")
-    start = _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl)
-    held = json.loads((prev_dir / "held.json").read_text()) if spec.index else []
+    log = logger(a.log)
+    st = segment_start(a.key, a.method)
+    cfg, spec, params, tpl, truth, ttpl, seg, frames, start, held, prev_dir = (
+        st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "seg", "frames", "start", "held", "prev_dir"))
     ckpt = Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt"
     net, _, _ = load_checkpoint(ckpt)
     det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
