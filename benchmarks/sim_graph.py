@@ -32,11 +32,10 @@ from tiebot.config import Config, load
 from tiebot.io.atomic import write_text
 
 
-def _drop(sim: ClothSim, tpl, lift: float = 0.05) -> np.ndarray:
-    start = tpl.vertices + [0.0, 0.0, sim.cfg.particle_radius + lift]
-    sim.set_positions(start)
+def _drop(sim: ClothSim, tpl, lift: float = 0.05) -> None:
+    """Put the tie ``lift`` m above the table at rest, the step counter at zero."""
+    sim.set_positions(tpl.vertices + [0.0, 0.0, sim.cfg.particle_radius + lift])
     sim.steps = 0
-    return start
 
 
 def _graph_rate(sim: ClothSim, tpl, tip: np.ndarray, chunk: int, n: int, plain: np.ndarray, plain_s: float):

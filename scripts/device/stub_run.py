@@ -3,7 +3,11 @@ them: OpenCV (hand motions are precomputed) and the MCAP stack (no recording is 
 
     python3 scripts/device/stub_run.py benchmarks/hfm_speed.py --inputs flip.npz --device cuda
 """
-import importlib.abc, importlib.machinery, runpy, sys, types
+import importlib.abc
+import importlib.machinery
+import runpy
+import sys
+import types
 
 STUB = ("cv2", "mcap", "mcap_protobuf", "mcap_ros2", "foxglove_schemas_protobuf", "foxglove", "google.protobuf", "open3d", "pybullet")
 

@@ -41,7 +41,7 @@ def logger(path: Path | None):
 def segment_start(key: str, method: str) -> dict:
     """What a replay of segment ``key`` for ``method`` starts from, as Table 2's run did: the
     config, template, truth, the segment's inputs, and the previous segment's last mesh and grasp
-    (``prev_dir`` holds its detector)."""
+    and its detector (``detector``, a checkpoint path)."""
     from tiebot.cloth.template import load_template
     from tiebot.config import load
     from tiebot.eval.truth import demo_template
@@ -56,9 +56,18 @@ def segment_start(key: str, method: str) -> dict:
     seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"))
     prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{method}")
     return {"cfg": cfg, "spec": spec, "params": hfm_params(cfg, key), "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
-            "seg": seg, "frames": frames, "prev_dir": prev_dir,
+            "seg": seg, "frames": frames,
             "start": _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl),
-            "held": json.loads((prev_dir / "held.json").read_text()) if spec.index else []}
+            "held": json.loads((prev_dir / "held.json").read_text()) if spec.index else [],
+            "detector": Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt"}
+
+
+def stored_errors(case: str, frames):
+    """Table 2's per-frame errors (m) of every method on ``frames`` of ``case`` (frame x method)."""
+    import pandas as pd
+
+    old = pd.read_csv("reports/table2/frames.csv")
+    return old[old.case == case].pivot(index="frame", columns="method", values="error_m").loc[frames]
 
 
 def main() -> None:
@@ -132,11 +141,11 @@ def main() -> None:
 
     log = logger(a.log)
     st = segment_start(a.key, a.method)
-    cfg, spec, params, tpl, truth, ttpl, frames, start, held, prev_dir = (
-        st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held", "prev_dir"))
+    cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
+        st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held"))
     detect = None
     if hfm.METHODS[a.method].use_keypoints:
-        net, _, _ = load_checkpoint(Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt")
+        net, _, _ = load_checkpoint(st["detector"])
         det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
 
         def detect(points, colours):
@@ -151,8 +160,7 @@ def main() -> None:
         rows.append({"frame": f.index, "error_m": vertex_error(r.positions, tpl, gt, ttpl), "gauss_ok": same_crossings(r.positions, tpl, gt, ttpl),
                      "guard": r.extra["guard"], "held": len(r.extra["held"]), "intersections": r.intersections})
     new = pd.DataFrame(rows).set_index("frame")
-    old = pd.read_csv("reports/table2/frames.csv")
-    old = old[old.case == spec.case].pivot(index="frame", columns="method", values="error_m").loc[new.index]
+    old = stored_errors(spec.case, new.index)
     log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
         f"no_kp {old['no_kp'].mean():.4f}, no_lf {old['no_lf'].mean():.4f}); last frame {new.error_m.iloc[-1]:.4f} "
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")

@@ -19,8 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -42,14 +40,13 @@ def main() -> None:
     from tiebot.stages.keypoints import recording_camera
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from replay_segment import logger, segment_start
+    from replay_segment import logger, segment_start, stored_errors
 
     log = logger(a.log)
     st = segment_start(a.key, a.method)
-    cfg, spec, params, tpl, truth, ttpl, seg, frames, start, held, prev_dir = (
-        st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "seg", "frames", "start", "held", "prev_dir"))
-    ckpt = Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt"
-    net, _, _ = load_checkpoint(ckpt)
+    cfg, spec, params, tpl, truth, ttpl, seg, frames, start, held = (
+        st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "seg", "frames", "start", "held"))
+    net, _, _ = load_checkpoint(st["detector"])
     det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
     det0 = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)  # the stored run's
     trainer = KeypointTrainer(cfg, tpl, recording_camera(seg))
@@ -58,8 +55,11 @@ def main() -> None:
     every = a.every or len(frames)
     prev, rows, retrain_s = start, [], []
 
+    detected = {}  # the fit's own detections, scored below instead of detecting twice
+
     def detect(points, colours):
-        return det.predict(points, colours)[0].poses
+        detected[id(points)] = poses = det.predict(points, colours)[0].poses
+        return poses
 
     for c0 in range(0, len(frames), every):
         t0 = time.perf_counter()
@@ -70,7 +70,8 @@ def main() -> None:
                                                           detect=detect, samples=samples, held=held)):
             gt = truth.frames[f.index].mesh_gt[0]
             true_kp = true_keypoint_poses(ttpl, gt, tpl.uv[tpl.keypoints])
-            kp_err = pose_errors(detect(f.points, f.colours), true_kp)
+            poses = detected.pop(id(f.points), None)
+            kp_err = pose_errors(poses if poses is not None else detect(f.points, f.colours), true_kp)
             kp0 = pose_errors(det0.predict(f.points, f.colours)[0].poses, true_kp)
             rows.append({"frame": f.index, "error_m": vertex_error(r.positions, tpl, gt, ttpl),
                          "gauss_ok": same_crossings(r.positions, tpl, gt, ttpl), "kp_used": r.keypoints_used,
@@ -79,8 +80,7 @@ def main() -> None:
             prev, held = r.positions, r.extra["held"]
     trainer.close()
     new_t = pd.DataFrame(rows).set_index("frame")
-    old = pd.read_csv("reports/table2/frames.csv")
-    old = old[(old.case == spec.case)].pivot(index="frame", columns="method", values="error_m").loc[new_t.index]
+    old = stored_errors(spec.case, new_t.index)
     log(f"RESULT {a.key} {a.method} every={a.every}: retrain seconds {[round(s) for s in retrain_s]}")
     log(f"RESULT {a.key} {a.method} every={a.every}: error mean {new_t.error_m.mean():.4f} m (stored {a.method} "
         f"{old[a.method].mean():.4f}, no_kp {old['no_kp'].mean():.4f}, no_lf {old['no_lf'].mean():.4f}); "

@@ -20,6 +20,8 @@ import numpy as np
 
 
 def main() -> None:
+    from scipy.spatial import cKDTree
+
     from tiebot.cloth.keypoint_frames import keypoint_poses
     from tiebot.cloth.template import load_template
     from tiebot.config import load
@@ -56,8 +58,6 @@ def main() -> None:
         e, e_prior = pose_errors(kp, true), pose_errors(keypoint_poses(prev, tpl.faces, tpl.uv, tpl.keypoints), true)
         all_err.append(e["position"])
         counts.append(int(ok.sum()))
-        from scipy.spatial import cKDTree
-
         near_cloud = cKDTree(f.points).query(prev)[0] <= 0.01  # Y_(t-1)'s vertices that X_t sees
         for k in np.nonzero(ok)[0]:
             region = tpl.grasp_region(int(tpl.keypoints[k]), params.keypoint_radius)
@@ -77,10 +77,10 @@ def main() -> None:
                for (a, b, c, _, _, sc, sn), (q, _, _) in zip(u, p)])
         gain = u[:, 2] - p[:, 0]
         if len(u) > 2:
-            print(f"RESULT Spearman(score, detected - prior) = {pd_spearman(u[:, 5], gain):.2f} (negative: confident detections help)")
+            print(f"RESULT Spearman(score, detected - prior) = {spearman(u[:, 5], gain):.2f} (negative: confident detections help)")
 
 
-def pd_spearman(a, b) -> float:
+def spearman(a, b) -> float:
     from scipy.stats import spearmanr
 
     return float(spearmanr(a, b).statistic)
