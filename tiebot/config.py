@@ -138,6 +138,9 @@ class SimConfig(_Strict):
     max_angular_speed: float = Field(2.0, gt=0, description="grasped-region turn rate, rad/s")
     settle_speed: float = Field(0.003, gt=0, description="settled when the mean vertex speed is below this, m/s")
     settle_max_steps: int = Field(450, ge=1)
+    graph_capture: bool = Field(
+        True, description="replay each step from a captured Warp graph (bit-identical on CPU); off: launch kernel by kernel"
+    )
 
 
 class RenderConfig(_Strict):

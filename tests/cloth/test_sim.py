@@ -55,6 +55,24 @@ def test_cpu_runs_are_bitwise_deterministic(cfg, tie):
     assert np.array_equal(runs[0], runs[1])
 
 
+def test_graph_replay_equals_kernel_by_kernel(cfg, tie):
+    """Captured graphs (the default) and kernel-by-kernel launches give the same bits through
+    grasps that change between steps: a new grasp, two moving together, a release, settling."""
+    runs = []
+    for graphs in (False, True):
+        sim = ClothSim(tie, cfg.tie_material, cfg.sim.model_copy(update={"graph_capture": graphs}), num_worlds=2)
+        sim.step(3)
+        g, start = _lift_and_turn(sim, tie, world=1)
+        h = sim.grasp(tie.grasp_rows(int(tie.candidates[2])), world=1)
+        sim.move([g, h], [Pose(start + [0, 0, 0.03]), Pose(h.centre + [0.02, 0, 0.01])])
+        sim.release(g)
+        sim.step(20)
+        runs.append((sim.positions, sim.velocities, sim.steps))
+    assert runs[0][2] == runs[1][2]
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert np.abs(runs[1][0][1] - runs[1][0][0]).max() > 0.02  # world 1 was moved, world 0 not
+
+
 def test_batched_worlds_are_independent(cfg, tie):
     batch = ClothSim(tie, cfg.tie_material, cfg.sim, num_worlds=3)
     grasps = [batch.grasp(tie.grasp_rows(int(tie.candidates[30])), world=w) for w in (0, 2)]  # world 1 idle

@@ -94,13 +94,18 @@ def _pin_kernel():
     def pin(
         idx: wp.array(dtype=wp.int32),
         target: wp.array(dtype=wp.vec3),
+        count: wp.array(dtype=wp.int32),
         inv_dt: float,
         q0: wp.array(dtype=wp.vec3),
         q1: wp.array(dtype=wp.vec3),
         qd0: wp.array(dtype=wp.vec3),
         qd1: wp.array(dtype=wp.vec3),
     ):
+        # Launched over the whole capacity with the live count in an array, so that one
+        # captured graph serves every grasp set.
         t = wp.tid()
+        if t >= count[0]:
+            return
         i = idx[t]
         v = (target[t] - q0[i]) * inv_dt
         q0[i] = target[t]
@@ -124,6 +129,13 @@ class ClothSim:
             template's rest shape lifted to ``particle_radius`` above the table.
         self_contact: particle self-contact (off only to measure its cost: without it the
             cloth passes through itself).
+
+    With ``sim.graph_capture`` a step (pin, clear forces, one VBD step) is captured once per
+    parity of the two states' roles into a Warp graph (``wp.ScopedCapture``, as Newton's
+    examples do) and replayed from then on: Warp's per-kernel Python launch cost dominated a
+    step of a small cloth (docs/real2sim.md, "Seconds per frame"). Grasps only change the
+    contents of preallocated arrays, so the graphs stay valid; results are bit-identical to
+    launching kernel by kernel on the CPU (tests/cloth/test_sim.py).
     """
 
     def __init__(
@@ -186,6 +198,13 @@ class ClothSim:
         self._flags = self.model.particle_flags.numpy()
         self._active_flag = int(newton.ParticleFlags.ACTIVE)
         self._pin = _pin_kernel()
+        capacity = self.nv * num_worlds
+        self._pin_idx = wp.zeros(capacity, dtype=wp.int32, device=self.device)
+        self._pin_target = wp.zeros(capacity, dtype=wp.vec3, device=self.device)
+        self._pin_count = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self._pinned: tuple[int, ...] | None = None  # the particle ids now in _pin_idx
+        self._graphs: dict[int, object] = {}  # id(state_0) at capture -> its graph
+        self._use_graphs = sim.graph_capture
         self.grasps: list[Grasp] = []
         self.steps = 0
         if initial is not None:
@@ -266,31 +285,57 @@ class ClothSim:
 
     def step(self, n: int = 1, observer: Callable[[ClothSim], None] | None = None) -> None:
         """Advance ``n`` time steps; ``observer(sim)`` is called after each."""
-        wp, _ = _import_newton()
         for _ in range(n):
-            held = [g for g in self.grasps if g.active]
-            if held:
-                idx = np.concatenate([g.particles for g in held]).astype(np.int32)
-                tgt = np.concatenate([g.targets() for g in held]).astype(np.float32)
-                wp.launch(
-                    self._pin,
-                    dim=len(idx),
-                    inputs=[
-                        wp.array(idx, dtype=wp.int32, device=self.device),
-                        wp.array(tgt, dtype=wp.vec3, device=self.device),
-                        1.0 / self.cfg.dt,
-                    ],
-                    outputs=[self.state_0.particle_q, self.state_1.particle_q, self.state_0.particle_qd, self.state_1.particle_qd],
-                    device=self.device,
-                )
-            self.state_0.clear_forces()
-            self.solver.step(self.state_0, self.state_1, self.control, None, self.cfg.dt)
+            self._load_pins()
+            if self._use_graphs:
+                self._replay()
+            else:
+                self._advance()
             self.state_0, self.state_1 = self.state_1, self.state_0
             self.steps += 1
             if self.steps % self.cfg.bvh_rebuild_interval == 0:
                 self.solver.rebuild_bvh(self.state_0)
             if observer is not None:
                 observer(self)
+
+    def _load_pins(self) -> None:
+        """Copy the active grasps' particles and this step's targets into the pin arrays."""
+        held = [g for g in self.grasps if g.active]
+        particles = tuple(int(i) for g in held for i in g.particles)
+        if particles != self._pinned:
+            self._pin_count.assign(np.array([len(particles)], dtype=np.int32))
+            if particles:
+                self._pin_idx[: len(particles)].assign(np.array(particles, dtype=np.int32))
+            self._pinned = particles
+        if particles:
+            tgt = np.concatenate([g.targets() for g in held]).astype(np.float32)
+            self._pin_target[: len(particles)].assign(tgt)
+
+    def _advance(self) -> None:
+        """One step from state_0 into state_1: pin the grasped particles, clear forces, VBD."""
+        wp, _ = _import_newton()
+        wp.launch(
+            self._pin,
+            dim=self._pin_idx.shape[0],
+            inputs=[self._pin_idx, self._pin_target, self._pin_count, 1.0 / self.cfg.dt],
+            outputs=[self.state_0.particle_q, self.state_1.particle_q, self.state_0.particle_qd, self.state_1.particle_qd],
+            device=self.device,
+        )
+        self.state_0.clear_forces()
+        self.solver.step(self.state_0, self.state_1, self.control, None, self.cfg.dt)
+
+    def _replay(self) -> None:
+        """:meth:`_advance` from this parity's captured graph, capturing it the first time."""
+        wp, _ = _import_newton()
+        graph = self._graphs.get(id(self.state_0))
+        if graph is not None:
+            wp.capture_launch(graph)
+            return
+        with wp.ScopedCapture(device=self.device) as capture:
+            self._advance()
+        self._graphs[id(self.state_0)] = capture.graph
+        # A capture only records (on the CPU too, measured with Warp 1.19): run it now.
+        wp.capture_launch(capture.graph)
 
     def move(
         self,
