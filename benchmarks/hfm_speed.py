@@ -62,6 +62,8 @@ def main() -> None:
     ap.add_argument("--inputs", type=Path)
     ap.add_argument("--save-inputs", type=Path)
     ap.add_argument("--meshes", type=Path, default=Path("data/mesh"), help="where <case>/align/initial.ply is")
+    ap.add_argument("--kernel-by-kernel", action="store_true",
+                    help="also time the methods with sim.graph_capture off, in the same run")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
     if args.save_inputs:
@@ -81,15 +83,19 @@ def main() -> None:
     params = cfg.mesh_sequence.hfm
     samples = surface_samples(tpl, 4000)
     rows = []
-    sim = ClothSim(tpl, cfg.tie_material, cfg.sim, device=args.device)
-    sim.settle(max_steps=5)  # kernel compile / load outside the timing
-    for method in ("ours", "no_kp"):
-        cur = iter(idx)
-        detect = (lambda p, c: kps[next(cur)]) if METHODS[method].use_keypoints else None  # noqa: E731
-        t0 = time.perf_counter()
-        res = list(estimate(sim, tpl, frames, start, METHODS[method], params, detect=detect, samples=samples))
-        wall = time.perf_counter() - t0
-        rows.append((method, args.device, float(np.median([r.seconds for r in res])), wall / len(res), sim.cfg.dt))
+    sims = [("", cfg.sim)]
+    if args.kernel_by_kernel:
+        sims.append((" (kernel by kernel)", cfg.sim.model_copy(update={"graph_capture": False})))
+    for suffix, sim_cfg in sims:
+        sim = ClothSim(tpl, cfg.tie_material, sim_cfg, device=args.device)
+        sim.settle(max_steps=5)  # kernel compile / load outside the timing
+        for method in ("ours", "no_kp"):
+            cur = iter(idx)
+            detect = (lambda p, c: kps[next(cur)]) if METHODS[method].use_keypoints else None  # noqa: E731
+            t0 = time.perf_counter()
+            res = list(estimate(sim, tpl, frames, start, METHODS[method], params, detect=detect, samples=samples))
+            wall = time.perf_counter() - t0
+            rows.append((method + suffix, args.device, float(np.median([r.seconds for r in res])), wall / len(res), sim.cfg.dt))
     c = cfg.mesh_sequence.cpd
     t0 = time.perf_counter()
     p = start

@@ -4,6 +4,8 @@ HFM loop, and compare the per-frame error with the stored run's. No retrain (Tab
 never retrained: frames.csv).
 
     python scripts/prototypes/replay_segment.py fold-0 --method ours [--variant guard_keeps_hand]
+    # a variant chained over segments: each starts from the variant's own previous segment
+    python scripts/prototypes/replay_segment.py knot-3 --variant free_space --start /tmp/c/knot-2 --save /tmp/c/knot-3
 
 Variants:
     guard_keeps_hand: the topology guard never drops the hand's controls (it drops the cloud
@@ -17,6 +19,10 @@ Variants:
     hand_new_grasps: a vertex is newly held only if the cloud saw it the frame before (it just
         went out of sight by the hand); one long unseen is where the estimate is wrong, and
         holding it would pin it there.
+    free_space: a keypoint whose region, after the fit, lies where the camera sees past it
+        (the frame's depth more than ``--margin`` behind the vertex, at more than ``--share``
+        of the region's vertices) is dropped and the frame refitted: cloth in plain view of
+        the camera where the camera sees the table is a misdetection.
 """
 
 from __future__ import annotations
@@ -76,7 +82,15 @@ def main() -> None:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--variant", default="")
     ap.add_argument("--log", type=Path, default=None)
+    ap.add_argument("--start", type=Path, default=None, help="start from this --save folder, not the stored run")
+    ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json)")
+    ap.add_argument("--guard-kp-first", action="store_true", help="the guard_kp_first variant on top of --variant")
+    ap.add_argument("--noise", type=float, default=1e-4)
+    ap.add_argument("--noise-seed", type=int, default=1)
+    ap.add_argument("--margin", type=float, default=0.01)
+    ap.add_argument("--share", type=float, default=0.3)
     a = ap.parse_args()
+    fs = {"frame": None, "drops": []}  # free_space: the frame being fitted, and what it dropped
 
     import pandas as pd
 
@@ -136,13 +150,83 @@ def main() -> None:
             return new, targets
 
         hfm.hand_grasp = hand_grasp
+    elif a.variant in ("free_space", "free_space_cmp"):
+        step = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            y = step(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+            if keypoints is None or y[2] == 0:
+                return y
+            bad = seen_through(y[0], fs["frame"])
+            base = None
+            if a.variant == "free_space_cmp":
+                y0 = step(sim, tpl, previous, matches, None, switches, params, cloud, samples, cloud_drop, hand)
+                base = seen_through(y0[0], fs["frame"])
+            drop = []
+            for k, kv in enumerate(tpl.keypoints):
+                if not np.isfinite(keypoints[k]).all() or np.linalg.norm(keypoints[k, :3, 3] - previous[kv]) > params.keypoint_max_jump:
+                    continue
+                region = tpl.grasp_region(int(kv), params.keypoint_radius)
+                share = bad[region].mean() - (base[region].mean() if base is not None else 0.0)
+                if share > a.share:
+                    drop.append((k, round(float(share), 2)))
+            if not drop:
+                return y
+            fs["drops"].append((fs["frame"].index, drop))
+            kp = np.array(keypoints, np.float64, copy=True)
+            kp[[k for k, _ in drop]] = np.nan
+            return step(sim, tpl, previous, matches, kp, switches, params, cloud, samples, cloud_drop, hand)
+
+        hfm.hfm_step = hfm_step
+    elif a.variant == "kp_after_hand":
+        step = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            if keypoints is not None and switches.use_hand and hand is not None and len(hand[0]):
+                kp = np.array(keypoints, np.float64, copy=True)
+                drop = [k for k, kv in enumerate(tpl.keypoints) if np.isfinite(kp[k]).all()
+                        and np.isin(tpl.grasp_region(int(kv), params.keypoint_radius), hand[0]).any()]
+                if drop:
+                    kp[drop] = np.nan
+                    fs["drops"].append((fs["frame"].index, drop))
+                keypoints = kp
+            return step(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+
+        hfm.hfm_step = hfm_step
+    elif a.variant == "perturb":
+        pass  # below, on the start mesh
+    elif a.variant == "guard_kp_first":
+        pass  # below: --guard-kp-first combines it with any variant
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
+    if a.variant == "guard_kp_first" or a.guard_kp_first:
+        guard = hfm._guard
+
+        def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
+            pairs = hfm.self_intersections(first[0], tpl.faces)
+            if len(pairs) > base and kp is not None:
+                near = hfm._vertices_near(first[0], pairs, tpl, params.keypoint_radius)
+                dropped = hfm._keypoints_at(near, tpl, kp, params.keypoint_radius)
+                if dropped:
+                    kept = np.array(kp, np.float64, copy=True)
+                    kept[dropped] = np.nan
+                    cand = hfm.hfm_step(sim, tpl, prev, matches, kept, switches, params, cloud, samples, hand=hand)
+                    n = hfm.count_self_intersections(cand[0], tpl.faces)
+                    fs["drops"].append((fs["frame"].index, dropped, n <= base))
+                    if n <= base:
+                        return cand, n, "keypoints " + ",".join(map(str, dropped)) + " dropped (cloud kept)"
+            return guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
+
+        hfm._guard = _guard
     log = logger(a.log)
     st = segment_start(a.key, a.method)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
         st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held"))
+    if a.start is not None:
+        start, held = np.load(a.start / "last.npy"), json.loads((a.start / "held.json").read_text())
+    elif a.variant == "perturb":
+        start = start + np.random.default_rng(a.noise_seed).normal(0.0, a.noise, start.shape)
     detect = None
     if hfm.METHODS[a.method].use_keypoints:
         net, _, _ = load_checkpoint(st["detector"])
@@ -151,21 +235,51 @@ def main() -> None:
         def detect(points, colours):
             return det.predict(points, colours)[0].poses
 
+    from tiebot.render.camera import PinholeCamera
+
+    seg = st["seg"]
+
+    def seen_through(pos, f):
+        """Vertices of ``pos`` (V, 3) where frame ``f``'s depth lies more than ``--margin`` behind them."""
+        rec = seg.frames[f.index]
+        cam = PinholeCamera(np.asarray(seg.calibration.K, float), seg.calibration.width, seg.calibration.height,
+                            rec.camera_pose if rec.camera_pose is not None else np.eye(4))
+        uv, z = cam.project(pos)
+        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside = np.nonzero((c >= 0) & (c < cam.width) & (r >= 0) & (r < cam.height) & (z > 0))[0]
+        d = np.asarray(rec.depth, np.float64)[r[inside], c[inside]]
+        ok = np.isfinite(d) & (d > 0)
+        out = np.zeros(len(pos), bool)
+        out[inside[ok]] = d[ok] > z[inside[ok]] + a.margin
+        return out
+
+    def tracked(frames):
+        for f in frames:
+            fs["frame"] = f
+            yield f
+
     sim = ClothSim(tpl, cfg.tie_material, cfg.sim, device=cfg.device)
     samples = hfm.surface_samples(tpl, 4000, seed=cfg.seed)
     rows = []
-    for f, r in zip(frames, hfm.estimate(sim, tpl, frames, start, hfm.METHODS[a.method], params, detect=detect,
+    for f, r in zip(frames, hfm.estimate(sim, tpl, tracked(frames), start, hfm.METHODS[a.method], params, detect=detect,
                                           samples=samples, held=held)):
         gt = truth.frames[f.index].mesh_gt[0]
         rows.append({"frame": f.index, "error_m": vertex_error(r.positions, tpl, gt, ttpl), "gauss_ok": same_crossings(r.positions, tpl, gt, ttpl),
                      "guard": r.extra["guard"], "held": len(r.extra["held"]), "intersections": r.intersections})
+    if a.save is not None:
+        a.save.mkdir(parents=True, exist_ok=True)
+        np.save(a.save / "last.npy", r.positions)
+        (a.save / "held.json").write_text(json.dumps(r.extra["held"]))
+        pd.DataFrame(rows).to_csv(a.save / "frames.csv", index=False)
     new = pd.DataFrame(rows).set_index("frame")
     old = stored_errors(spec.case, new.index)
-    log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
+    log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}{'+guard_kp_first' if a.guard_kp_first else ''}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
         f"no_kp {old['no_kp'].mean():.4f}, no_lf {old['no_lf'].mean():.4f}); last frame {new.error_m.iloc[-1]:.4f} "
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")
     log("RESULT per frame (frame, new, stored, held, guard): " + str([(int(i), round(float(e), 3), round(float(o), 3), int(h), g)
                                                                       for i, e, o, h, g in zip(new.index, new.error_m, old[a.method], new.held, new.guard)]))
+    if a.variant in ("free_space", "free_space_cmp", "kp_after_hand", "guard_kp_first"):
+        log(f"RESULT {a.variant} drops (frame, [(keypoint, share seen through)]): {fs['drops']}")
 
 
 if __name__ == "__main__":

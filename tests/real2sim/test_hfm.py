@@ -224,3 +224,34 @@ def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
         assert r.intersections == 0
     assert len(r.extra["held"]) > 0
     assert errors["hand"] < 0.5 * errors["no hand"], errors
+
+
+@pytest.mark.parametrize("alone_intersects", [False, True])
+def test_guard_drops_the_keypoint_before_the_cloud_controls_there(world, monkeypatch, alone_intersects):
+    """New intersections at keypoint 2's region, where a cloud control also pulled: the guard
+    first redoes the frame without that keypoint alone, every cloud control kept (a
+    misdetection must not cost its frame the cloud term); only if that still intersects does it
+    also drop the cloud controls there. The fits are stand-ins: the order is what is tested."""
+    from tiebot.real2sim import hfm
+
+    _, tpl, sim, rest = world
+    kv = int(tpl.keypoints[2])
+    around = np.nonzero((tpl.faces == kv).any(axis=1))[0]
+    calls = []
+
+    def fit(sim_, tpl_, prev, matches, kp, sw, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+        calls.append((np.flatnonzero(np.isnan(kp[:, 0, 3])).tolist(), sw.use_cloud, kv in np.asarray(cloud_drop, np.int64)))
+        return rest, 0, 4, np.array([kv])
+
+    counts = iter([3, 0] if alone_intersects else [0])
+    monkeypatch.setattr(hfm, "hfm_step", fit)
+    monkeypatch.setattr(hfm, "self_intersections", lambda p, f: np.array([[around[0], around[1]]]))
+    monkeypatch.setattr(hfm, "count_self_intersections", lambda p, f: next(counts))
+    poses = keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
+    first = (rest, 0, 5, np.array([kv]))  # a cloud control at the key vertex
+    _, n, note = hfm._guard(sim, tpl, rest, None, poses, METHODS["ours"], HFMParams(), first, base=0)
+    assert n == 0 and calls[0] == ([2], True, False)
+    if alone_intersects:
+        assert calls[1] == ([2], True, True) and note == "cloud controls there and keypoints 2 dropped"
+    else:
+        assert len(calls) == 1 and note == "keypoints 2 dropped"

@@ -29,9 +29,10 @@ For frame t, from the estimate Y_{t-1}:
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
-  So (``keep_topology``) a fit that adds self-intersections is redone without the cloud
-  controls, then also without the keypoints whose regions touch them, then also without
-  keypoint frames, then without keypoints, and the first that adds none is kept;
+  So (``keep_topology``) a fit that adds self-intersections is redone without the keypoints
+  whose regions touch them, then also without the cloud controls there, then without any
+  cloud control, then also without keypoint frames, then without keypoints, and the first
+  that adds none is kept;
 * Chamfer distance of the cloud X_t to Y_t above ``chamfer_threshold``: back to Y_{t-1},
   retrain the detector on shapes near it (warm start), detect again and redo frame t.
 
@@ -318,15 +319,18 @@ def _keypoints_at(near: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radiu
 def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int, cloud=None, samples=None,
            hand=None):
     """``(fit, intersections, note)``: the fit ``first`` if it has no more self-intersections
-    than ``prev`` (``base``); else the first fit that has none more of: without the cloud
-    controls and keypoints at the new intersections, then without any cloud control, then also
-    without keypoint frames, then without keypoints (else the one with the fewest). ``note``
-    says which ('' for ``first``).
+    than ``prev`` (``base``); else the first fit that has none more of: without the keypoints at
+    the new intersections, then also without the cloud controls there, then without any cloud
+    control, then also without keypoint frames, then without keypoints (else the one with the
+    fewest). ``note`` says which ('' for ``first``).
 
     Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
     (or a cloud control on the wrong layer) from pulling its region through a layer; dropping
-    only the keypoints at the intersections keeps the others' pull. The hand's controls count
-    as cloud controls here (both pull single vertices onto points no match vouches for)."""
+    only the keypoints at the intersections keeps the others' pull, and trying that before the
+    cloud controls there keeps the cloud term in frames where a misdetection alone did the harm
+    (until 2026-12-16 both went in one go: a keypoint method lost the cloud term exactly where
+    its detector erred; docs/real2sim.md). The hand's controls count as cloud controls here
+    (both pull single vertices onto points no match vouches for)."""
     pairs = self_intersections(first[0], tpl.faces)
     if len(pairs) <= base:
         return first, len(pairs), ""
@@ -339,9 +343,10 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     cloud_used = len(first[3]) > 0
     cloud_there = bool(np.isin(first[3], near).any())
     fallbacks = []  # (note, switches, keypoints, vertices that may not be cloud controls)
-    if cloud_there or dropped:  # else this fit would be ``first`` again
-        parts = (["cloud controls there"] if cloud_there else []) + ([f"keypoints {named}"] if dropped else [])
-        fallbacks.append((" and ".join(parts) + " dropped", switches, kept, near))
+    if dropped:  # the keypoints there alone, every cloud and hand control kept
+        fallbacks.append((f"keypoints {named} dropped", switches, kept, ()))
+    if cloud_there:  # else this fit would be ``first`` (or the one above) again
+        fallbacks.append(("cloud controls there" + (f" and keypoints {named}" if dropped else "") + " dropped", switches, kept, near))
     if cloud_used:
         switches = replace(switches, use_cloud=False, use_hand=False)
         fallbacks.append(("cloud" + (f", keypoints {named}" if dropped else "") + " dropped", switches, kept, ()))
