@@ -23,6 +23,19 @@ Variants:
         (the frame's depth more than ``--margin`` behind the vertex, at more than ``--share``
         of the region's vertices) is dropped and the frame refitted: cloth in plain view of
         the camera where the camera sees the table is a misdetection.
+    free_space_cmp: as free_space, but against the same frame fitted without keypoints: a
+        keypoint is dropped when its region's share seen through exceeds that region's share in
+        the fit without keypoints by more than ``--share`` (a region roughly right but turned
+        overhangs the cloth's edges as much as the estimate without it does).
+    kp_after_hand: a keypoint whose region holds a vertex the hand holds is not used (matches,
+        then the hand, then keypoints), instead of the key region overriding the hand's motion.
+    guard_kp_first (or ``--guard-kp-first`` on top of another variant): the topology guard
+        first drops only the keypoints at the new intersections, keeping every cloud and hand
+        control, and only then also the cloud controls there, which it used to drop in one go
+        (a bad keypoint cost its frame the cloud term). The pipeline's behaviour since e4b9170,
+        so now the same as no variant.
+    perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
+        ``--noise-seed``), to measure how far a chained run moves from so small a change.
 """
 
 from __future__ import annotations
