@@ -1,6 +1,7 @@
 #!/bin/bash
 # Device call 3 of 3 (scripts/device/bundle.sh): join the bundle, install its wheels into /tmp/site,
-# build fpsample, time HFM on CUDA and on the host CPU (the first run compiles the kernels: minutes).
+# build fpsample, time the simulator and HFM on CUDA (graphs against kernel by kernel) and HFM on the host CPU
+# (the first run compiles the kernels: minutes).
 set -e
 REPO=$PWD
 cp .gpu/q3/part.ac /tmp/w/
@@ -15,5 +16,8 @@ F=/tmp/w/files
 export PYTHONPATH=/tmp/site:$PWD
 python3 -c "import fpsample, warp, newton, pycpd; print('imports ok', warp.__version__, newton.__version__)"
 nvidia-smi -L
-timeout 300 python3 $REPO/.gpu/q3/stub_run.py benchmarks/hfm_speed.py --inputs $F/inputs.npz --device cuda --out $OUT/hfm_cuda.md 2>&1 | grep -v "^Module\|it/s" | tail -15
-timeout 270 python3 $REPO/.gpu/q3/stub_run.py benchmarks/hfm_speed.py --inputs $F/inputs.npz --device cpu --out $OUT/hfm_cpu_host.md 2>&1 | grep -v "^Module\|it/s" | tail -12
+set +e
+# Graph capture against kernel by kernel, each in one run (tiebot/cloth/sim.py, sim.graph_capture).
+timeout 200 python3 $REPO/.gpu/q3/stub_run.py benchmarks/sim_graph.py --device cuda --settle 60 --out $OUT/sim_graph_cuda.md 2>&1 | grep -v "^Module\|it/s" | tail -10
+timeout 200 python3 $REPO/.gpu/q3/stub_run.py benchmarks/hfm_speed.py --inputs $F/inputs.npz --device cuda --kernel-by-kernel --out $OUT/hfm_cuda.md 2>&1 | grep -v "^Module\|it/s" | tail -12
+timeout 150 python3 $REPO/.gpu/q3/stub_run.py benchmarks/hfm_speed.py --inputs $F/inputs.npz --device cpu --out $OUT/hfm_cpu_host.md 2>&1 | grep -v "^Module\|it/s" | tail -10
