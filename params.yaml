@@ -50,7 +50,7 @@ sim:                    # Newton SolverVBD (tiebot/cloth/sim.py)
   max_angular_speed: 2.0
   settle_speed: 0.003   # m/s, mean vertex speed
   settle_max_steps: 450
-  graph_capture: true   # replay each step from a captured Warp graph (1.4x on CPU, bit-identical); false: kernel by kernel
+  graph_capture: true   # replay each step from a captured Warp graph (bit-identical; 2 CPU cores: 1.3x steps/s, HFM 1.6x); false: kernel by kernel
 
 tie_material:           # the estimator's tie (the demo's tie differs on purpose)
   density: 0.55         # kg/m²

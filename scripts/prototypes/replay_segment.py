@@ -29,11 +29,8 @@ Variants:
         overhangs the cloth's edges as much as the estimate without it does).
     kp_after_hand: a keypoint whose region holds a vertex the hand holds is not used (matches,
         then the hand, then keypoints), instead of the key region overriding the hand's motion.
-    guard_kp_first (or ``--guard-kp-first`` on top of another variant): the topology guard
-        first drops only the keypoints at the new intersections, keeping every cloud and hand
-        control, and only then also the cloud controls there, which it used to drop in one go
-        (a bad keypoint cost its frame the cloud term). The pipeline's behaviour since e4b9170,
-        so now the same as no variant.
+    (guard_kp_first, measured 2026-12-16 and removed: the topology guard's keypoints-first
+        order, the pipeline's behaviour since e4b9170, so no variant reproduces it.)
     perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
         ``--noise-seed``), to measure how far a chained run moves from so small a change.
 """
@@ -97,7 +94,6 @@ def main() -> None:
     ap.add_argument("--log", type=Path, default=None)
     ap.add_argument("--start", type=Path, default=None, help="start from this --save folder, not the stored run")
     ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json)")
-    ap.add_argument("--guard-kp-first", action="store_true", help="the guard_kp_first variant on top of --variant")
     ap.add_argument("--noise", type=float, default=1e-4)
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
@@ -208,30 +204,9 @@ def main() -> None:
         hfm.hfm_step = hfm_step
     elif a.variant == "perturb":
         pass  # below, on the start mesh
-    elif a.variant == "guard_kp_first":
-        pass  # below: --guard-kp-first combines it with any variant
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
-    if a.variant == "guard_kp_first" or a.guard_kp_first:
-        guard = hfm._guard
-
-        def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
-            pairs = hfm.self_intersections(first[0], tpl.faces)
-            if len(pairs) > base and kp is not None:
-                near = hfm._vertices_near(first[0], pairs, tpl, params.keypoint_radius)
-                dropped = hfm._keypoints_at(near, tpl, kp, params.keypoint_radius)
-                if dropped:
-                    kept = np.array(kp, np.float64, copy=True)
-                    kept[dropped] = np.nan
-                    cand = hfm.hfm_step(sim, tpl, prev, matches, kept, switches, params, cloud, samples, hand=hand)
-                    n = hfm.count_self_intersections(cand[0], tpl.faces)
-                    fs["drops"].append((fs["frame"].index, dropped, n <= base))
-                    if n <= base:
-                        return cand, n, "keypoints " + ",".join(map(str, dropped)) + " dropped (cloud kept)"
-            return guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
-
-        hfm._guard = _guard
     log = logger(a.log)
     st = segment_start(a.key, a.method)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
@@ -248,15 +223,14 @@ def main() -> None:
         def detect(points, colours):
             return det.predict(points, colours)[0].poses
 
-    from tiebot.render.camera import PinholeCamera
+    from tiebot.perception.segment import frame_camera
 
     seg = st["seg"]
 
     def seen_through(pos, f):
         """Vertices of ``pos`` (V, 3) where frame ``f``'s depth lies more than ``--margin`` behind them."""
         rec = seg.frames[f.index]
-        cam = PinholeCamera(np.asarray(seg.calibration.K, float), seg.calibration.width, seg.calibration.height,
-                            rec.camera_pose if rec.camera_pose is not None else np.eye(4))
+        cam = frame_camera(seg.calibration, rec)
         uv, z = cam.project(pos)
         c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
         inside = np.nonzero((c >= 0) & (c < cam.width) & (r >= 0) & (r < cam.height) & (z > 0))[0]
@@ -286,12 +260,12 @@ def main() -> None:
         pd.DataFrame(rows).to_csv(a.save / "frames.csv", index=False)
     new = pd.DataFrame(rows).set_index("frame")
     old = stored_errors(spec.case, new.index)
-    log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}{'+guard_kp_first' if a.guard_kp_first else ''}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
+    log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
         f"no_kp {old['no_kp'].mean():.4f}, no_lf {old['no_lf'].mean():.4f}); last frame {new.error_m.iloc[-1]:.4f} "
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")
     log("RESULT per frame (frame, new, stored, held, guard): " + str([(int(i), round(float(e), 3), round(float(o), 3), int(h), g)
                                                                       for i, e, o, h, g in zip(new.index, new.error_m, old[a.method], new.held, new.guard)]))
-    if a.variant in ("free_space", "free_space_cmp", "kp_after_hand", "guard_kp_first"):
+    if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
         log(f"RESULT {a.variant} drops (frame, [(keypoint, share seen through)]): {fs['drops']}")
 
 
