@@ -5,13 +5,13 @@ profile: cpu            # cpu (default, 2 cores, minutes) | paper (paper-size, G
 seed: 0
 device: cpu             # cpu | cuda
 
-camera:                 # overhead RGB-D camera, like the paper's Kinect
-  width: 640
-  height: 480
+camera:                 # overhead RGB-D camera, like the paper's Kinect; 75 x 59 deg (Azure Kinect NFOV: 75 x 65)
+  width: 800            # 640 x 480 at this focal length cut off 1-7 % of every tie case's vertices in every frame (tips, the fold's lifted tip)
+  height: 600
   fx: 525.0
   fy: 525.0
-  cx: 319.5
-  cy: 239.5
+  cx: 399.5
+  cy: 299.5
   near: 0.05
   far: 5.0
   eye: [0.0, -0.45, 1.05]

@@ -73,6 +73,32 @@ def test_graph_replay_equals_kernel_by_kernel(cfg, tie):
     assert np.abs(runs[1][0][1] - runs[1][0][0]).max() > 0.02  # world 1 was moved, world 0 not
 
 
+def test_failed_capture_falls_back_to_kernel_by_kernel(cfg, tie, monkeypatch, caplog):
+    """A capture that raises (as a CUDA build that cannot capture would) warns once and steps
+    kernel by kernel, giving the same bits as a simulator that never tried."""
+    import tiebot.cloth.sim as sim_module
+
+    wp, _ = sim_module._import_newton()
+
+    class _Refuse(wp.ScopedCapture):
+        def __enter__(self):
+            raise RuntimeError("capture not supported here")
+
+    runs = []
+    for graphs in (False, True):
+        sim = ClothSim(tie, cfg.tie_material, cfg.sim.model_copy(update={"graph_capture": graphs}))
+        with monkeypatch.context() as m, caplog.at_level("WARNING", logger="tiebot.cloth.sim"):
+            m.setattr(wp, "ScopedCapture", _Refuse)
+            _lift_and_turn(sim, tie)
+            sim.step(5)
+        runs.append(sim.positions)
+        if graphs:
+            assert not sim._use_graphs and not sim._graphs
+            warned = [r for r in caplog.records if "graph capture failed" in r.getMessage()]
+            assert len(warned) == 1 and "capture not supported here" in warned[0].getMessage()
+    assert np.array_equal(runs[0], runs[1])
+
+
 def test_batched_worlds_are_independent(cfg, tie):
     batch = ClothSim(tie, cfg.tie_material, cfg.sim, num_worlds=3)
     grasps = [batch.grasp(tie.grasp_rows(int(tie.candidates[30])), world=w) for w in (0, 2)]  # world 1 idle

@@ -202,7 +202,8 @@ class ClothSim:
         self._pin_idx = wp.zeros(capacity, dtype=wp.int32, device=self.device)
         self._pin_target = wp.zeros(capacity, dtype=wp.vec3, device=self.device)
         self._pin_count = wp.zeros(1, dtype=wp.int32, device=self.device)
-        self._pinned: tuple[int, ...] | None = None  # the particle ids now in _pin_idx
+        self._grasp_epoch = 0  # bumped by grasp() and release(): the pin set changed
+        self._pinned_epoch = -1  # the epoch whose particle ids are in _pin_idx
         self._graphs: dict[int, object] = {}  # id(state_0) at capture -> its graph
         self._use_graphs = sim.graph_capture
         self.grasps: list[Grasp] = []
@@ -266,6 +267,7 @@ class ClothSim:
         self._flags[particles] &= ~self._active_flag
         self.model.particle_flags.assign(self._flags)  # in place: the solver keeps this array
         self.grasps.append(g)
+        self._grasp_epoch += 1
         return g
 
     def release(self, grasp: Grasp) -> None:
@@ -280,6 +282,7 @@ class ClothSim:
         self.state_0.particle_qd.assign(qd)
         self.state_1.particle_qd.assign(qd)
         self.grasps = [g for g in self.grasps if g.active]
+        self._grasp_epoch += 1
 
     # --- stepping ---------------------------------------------------------------------------
 
@@ -299,17 +302,18 @@ class ClothSim:
                 observer(self)
 
     def _load_pins(self) -> None:
-        """Copy the active grasps' particles and this step's targets into the pin arrays."""
+        """Copy the active grasps' particles (when they changed) and this step's targets into
+        the pin arrays."""
         held = [g for g in self.grasps if g.active]
-        particles = tuple(int(i) for g in held for i in g.particles)
-        if particles != self._pinned:
-            self._pin_count.assign(np.array([len(particles)], dtype=np.int32))
-            if particles:
-                self._pin_idx[: len(particles)].assign(np.array(particles, dtype=np.int32))
-            self._pinned = particles
-        if particles:
+        n = sum(len(g.particles) for g in held)
+        if self._pinned_epoch != self._grasp_epoch:
+            self._pin_count.assign(np.array([n], dtype=np.int32))
+            if n:
+                self._pin_idx[:n].assign(np.concatenate([g.particles for g in held]).astype(np.int32))
+            self._pinned_epoch = self._grasp_epoch
+        if n:
             tgt = np.concatenate([g.targets() for g in held]).astype(np.float32)
-            self._pin_target[: len(particles)].assign(tgt)
+            self._pin_target[:n].assign(tgt)
 
     def _advance(self) -> None:
         """One step from state_0 into state_1: pin the grasped particles, clear forces, VBD."""
@@ -325,14 +329,26 @@ class ClothSim:
         self.solver.step(self.state_0, self.state_1, self.control, None, self.cfg.dt)
 
     def _replay(self) -> None:
-        """:meth:`_advance` from this parity's captured graph, capturing it the first time."""
+        """:meth:`_advance` from this parity's captured graph, capturing it the first time.
+
+        A capture that fails (a CUDA driver or Warp build that cannot capture the solver's
+        kernels) falls back to launching kernel by kernel for the rest of this simulator's
+        life, with a warning: a capture only records, so nothing ran and the step is redone.
+        """
         wp, _ = _import_newton()
         graph = self._graphs.get(id(self.state_0))
         if graph is not None:
             wp.capture_launch(graph)
             return
-        with wp.ScopedCapture(device=self.device) as capture:
+        try:
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._advance()
+        except Exception as err:  # noqa: BLE001 -- any capture failure has the same remedy
+            log.warning("Warp graph capture failed on %s (%s: %s); stepping kernel by kernel", self.device, type(err).__name__, err)
+            self._use_graphs = False
+            self._graphs.clear()
             self._advance()
+            return
         self._graphs[id(self.state_0)] = capture.graph
         # A capture only records (on the CPU too, measured with Warp 1.19): run it now.
         wp.capture_launch(capture.graph)
