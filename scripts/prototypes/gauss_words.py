@@ -21,6 +21,7 @@ def main() -> None:
     from tiebot.cloth.template import load_template
     from tiebot.cloth.topology import gauss_code
     from tiebot.config import load
+    from tiebot.eval.mesh_error import same_crossings
     from tiebot.eval.truth import demo_template
     from tiebot.io.recording import read_recording
     from tiebot.stages.real2sim_table import case_segments, load_sequence
@@ -42,12 +43,13 @@ def main() -> None:
     segments = case_segments(cfg, args.case)
     seqs = {m: load_sequence(args.meshes / args.case, segments, m) for m in args.methods}
     for t in range(args.first, len(truth), args.every):
-        code = gauss_code(truth.frames[t].mesh_gt[0][ttpl.midline], args.merge)
+        gt = truth.frames[t].mesh_gt[0]
+        code = gauss_code(gt[ttpl.midline], args.merge)
         print(f"{t:3d} truth {_word(code)}  heights {[round(c.gap, 3) for c in code.crossings]}")
         for m, seq in seqs.items():
             if t in seq:
-                mine = gauss_code(seq[t][tpl.midline], args.merge)
-                print(f"    {m:6s} {_word(mine)}{'  ok' if mine.word == code.word and [c.sign for c in mine.crossings] == [c.sign for c in code.crossings] else ''}")
+                ok = same_crossings(seq[t], tpl, gt, ttpl, args.merge)  # Table 2's test, not a copy of it
+                print(f"    {m:6s} {_word(gauss_code(seq[t][tpl.midline], args.merge))}{'  ok' if ok else ''}")
 
 
 if __name__ == "__main__":
