@@ -29,14 +29,16 @@ class _Strict(BaseModel):
 
 
 class CameraConfig(_Strict):
-    """Pinhole RGB-D camera. Defaults follow an overhead Kinect at 640 x 480."""
+    """Pinhole RGB-D camera. Defaults: an overhead RGB-D camera at 800 x 600, 75 x 59 degrees
+    (about an Azure Kinect's narrow mode), which sees the whole tie in every demo frame; at
+    640 x 480 and this focal length 1-7 % of every tie case's vertices fell outside the image."""
 
-    width: int = Field(640, gt=0)
-    height: int = Field(480, gt=0)
+    width: int = Field(800, gt=0)
+    height: int = Field(600, gt=0)
     fx: float = Field(525.0, gt=0, description="focal length, pixels")
     fy: float = Field(525.0, gt=0, description="focal length, pixels")
-    cx: float = Field(319.5, description="principal point, pixels (OpenCV convention)")
-    cy: float = Field(239.5, description="principal point, pixels (OpenCV convention)")
+    cx: float = Field(399.5, description="principal point, pixels (OpenCV convention)")
+    cy: float = Field(299.5, description="principal point, pixels (OpenCV convention)")
     near: float = Field(0.05, gt=0, description="near clip plane, m")
     far: float = Field(5.0, gt=0, description="far clip plane, m")
     eye: Vec3 = Field((0.0, -0.45, 1.05), description="camera centre in the world frame, m")

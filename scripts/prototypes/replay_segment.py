@@ -31,6 +31,15 @@ Variants:
         then the hand, then keypoints), instead of the key region overriding the hand's motion.
     (guard_kp_first, measured 2026-12-16 and removed: the topology guard's keypoints-first
         order, the pipeline's behaviour since e4b9170, so no variant reproduces it.)
+    cloud_side: the cloud term also counts as unexplained a cloud point whose colour says which
+        side of the tie it shows (chroma nearer ``render.front_color`` or ``back_color`` by
+        ``--side-ratio``) where no surface point within ``cloud_distance`` shows that side to the
+        camera, and pulls the nearest free vertex that shows it. Measured 2026-12-16 (Ours,
+        stored starts, stored -> variant, m): fold-0 0.0896 -> 0.0803, ring_lift-0 0.0141 ->
+        0.0130, knot-4 0.0929 -> 0.0690, but flip-0 0.0110 -> 0.0119, knot-2 0.0283 -> 0.0358,
+        knot-3 0.0603 -> 0.0671 (knot-0, -1, -5 within 0.1 mm): not adopted. The fold's tip is
+        left 46 cm behind the hand by frame 22; 8 pulls a frame of at most 15 cm, each on the
+        nearest vertex, crumple the narrow half rather than lay it out.
     perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
         ``--noise-seed``), to measure how far a chained run moves from so small a change.
 """
@@ -98,8 +107,9 @@ def main() -> None:
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
     ap.add_argument("--share", type=float, default=0.3)
+    ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
-    fs = {"frame": None, "drops": []}  # free_space: the frame being fitted, and what it dropped
+    fs = {"frame": None, "drops": [], "side_pulls": []}  # free_space: the frame being fitted, and what it dropped
 
     import pandas as pd
 
@@ -107,6 +117,7 @@ def main() -> None:
     from tiebot.eval.mesh_error import same_crossings, vertex_error
     from tiebot.nets.keypoint_train import load_checkpoint
     from tiebot.perception.keypoints import KeypointDetector
+    from tiebot.config import load as load_cfg
     from tiebot.real2sim import hfm
 
     if a.variant == "guard_keeps_hand":
@@ -202,6 +213,72 @@ def main() -> None:
             return step(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
 
         hfm.hfm_step = hfm_step
+    elif a.variant == "cloud_side":
+        from scipy.spatial import cKDTree
+
+        from tiebot.perception.segment import frame_camera as _cam
+
+        front_rgb = np.array(load_cfg().render.front_color) / 255
+        back_rgb = np.array(load_cfg().render.back_color) / 255
+
+        def chroma(c):
+            c = np.asarray(c, np.float64).reshape(-1, 3)
+            return c / np.maximum(c.sum(axis=1, keepdims=True), 1e-9)
+
+        def side_of(colours):
+            """+1 front, -1 back, 0 unsure (neither chroma clearly nearer)."""
+            c = chroma(colours)
+            df, db = np.linalg.norm(c - chroma(front_rgb), axis=1), np.linalg.norm(c - chroma(back_rgb), axis=1)
+            return np.where(df < a.side_ratio * db, 1, np.where(db < a.side_ratio * df, -1, 0))
+
+        def cloud_controls(mesh, cloud, faces, samples, exclude=(), count=8, distance=0.02, max_displacement=0.15):
+            none = np.zeros(0, np.int64), np.zeros((0, 3))
+            if count <= 0 or cloud is None or len(cloud) == 0:
+                return none
+            f = fs["frame"]
+            eye = _cam(seg.calibration, seg.frames[f.index]).pose[:3, 3]
+            surf = hfm.surface_points(mesh, faces, samples)
+            tri = mesh[faces]
+            fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            shows = np.where(np.einsum("nd,nd->n", fn[samples[0]], eye - surf) > 0, 1, -1)
+            side = side_of(f.colours)
+            d_any = cKDTree(surf).query(cloud)[0]
+            far = d_any > distance
+            want = np.zeros(len(cloud), np.int64)  # side the pulled vertex must show (0: any)
+            for s in (1, -1):
+                sel = (side == s) & ~far
+                if sel.any() and (shows == s).any():
+                    mis = cKDTree(surf[shows == s]).query(cloud[sel])[0] > distance
+                    idx = np.nonzero(sel)[0][mis]
+                    far[idx] = True
+                    want[idx] = s
+            fs["side_pulls"].append((f.index, int((want != 0).sum()), int(far.sum())))
+            if far.sum() < 2 * count:
+                return none
+            import fpsample
+
+            pts, wants = cloud[far], want[far]
+            h = min(5, int(np.log2(len(pts))))
+            pick = np.asarray(fpsample.bucket_fps_kdline_sampling(pts.astype(np.float32), count, h=h, start_idx=0), np.int64)
+            free = np.setdiff1d(np.arange(len(mesh)), np.asarray(exclude, np.int64))
+            vn = np.zeros_like(mesh)
+            for k in range(3):
+                np.add.at(vn, faces[:, k], fn)
+            vshow = np.where(np.einsum("nd,nd->n", vn, eye - mesh) > 0, 1, -1)
+            verts, targets = [], []
+            for p, w in zip(pts[pick], wants[pick]):
+                cand = free if w == 0 else free[vshow[free] == w]
+                if not len(cand):
+                    continue
+                d, i = cKDTree(mesh[cand]).query(p)
+                if d < max_displacement:
+                    verts.append(cand[i]); targets.append(p)
+            if not verts:
+                return none
+            verts, first = np.unique(np.array(verts, np.int64), return_index=True)
+            return verts, np.array(targets)[first]
+
+        hfm.cloud_controls = cloud_controls
     elif a.variant == "perturb":
         pass  # below, on the start mesh
     elif a.variant:
@@ -265,6 +342,8 @@ def main() -> None:
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")
     log("RESULT per frame (frame, new, stored, held, guard): " + str([(int(i), round(float(e), 3), round(float(o), 3), int(h), g)
                                                                       for i, e, o, h, g in zip(new.index, new.error_m, old[a.method], new.held, new.guard)]))
+    if a.variant == "cloud_side":
+        log(f"RESULT cloud_side (frame, side-mismatched points, unexplained points): {fs['side_pulls']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
         log(f"RESULT {a.variant} drops (frame, [(keypoint, share seen through)]): {fs['drops']}")
 

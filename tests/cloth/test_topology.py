@@ -79,6 +79,18 @@ def test_gauss_code_of_an_open_trefoil_alternates():
     assert gauss_code(mirror).word != code.word and gauss_code(mirror).alternating
 
 
+def test_same_as_compares_word_and_handedness_not_place():
+    curl = _poly((0, 0, 0), (2, 0, 0), (2, 1, 0.01), (1, 1, 0.01), (1, -1, 0.01))
+    code = gauss_code(curl)
+    assert code.same_as(gauss_code(curl * [2, 2, 1] + [0.5, -0.3, 0]))  # moved and stretched on the table
+    flipped = curl.copy()
+    flipped[2:, 2] = -0.01
+    assert not code.same_as(gauss_code(flipped))  # other word
+    mirror = gauss_code(curl * [-1, 1, 1])  # the same word, the other hand
+    assert mirror.word == code.word and not code.same_as(mirror)
+    assert not code.same_as(gauss_code(_poly((0, 0, 0), (3, 0, 0))))
+
+
 def test_non_alternating_diagram():
     # A curl laid twice over the standing part: O/U do not alternate.
     p = _poly((0, 0, 0), (4, 0, 0), (4, 1, 0.01), (1, 1, 0.01), (1, -1, 0.01), (3, -1, 0.02), (3, 1, 0.02))

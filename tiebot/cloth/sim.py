@@ -381,12 +381,14 @@ class ClothSim:
             duration = max(duration, np.linalg.norm(p1 - g.centre) / v, angle / self.cfg.max_angular_speed)
             plans.append((g, g.centre.copy(), p1, Slerp([0.0, 1.0], Rotation.concatenate([g.rotation, r1]))))
         n = max(1, int(np.ceil(duration / self.cfg.dt)))
-        for k in range(1, n + 1):
-            # Smooth start and stop (cosine ramp) keep the quasi-static moves quasi-static.
-            s = 0.5 - 0.5 * np.cos(np.pi * k / n)
-            for g, p0, p1, slerp in plans:
-                g.centre = p0 + s * (p1 - p0)
-                g.rotation = slerp([s])[0]
+        # Smooth start and stop (cosine ramp) keep the quasi-static moves quasi-static. The
+        # whole path is computed up front: one Slerp call per grasp, not one per grasp per step.
+        s = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, n + 1) / n)
+        paths = [(g, p0 + s[:, None] * (p1 - p0), slerp(s)) for g, p0, p1, slerp in plans]
+        for k in range(n):
+            for g, centres, turns in paths:
+                g.centre = centres[k]
+                g.rotation = turns[k]
             self.step(1, observer)
         return n
 

@@ -128,6 +128,11 @@ class GaussCode:
         """E.g. ``"O1 U2 O3 U1 O2 U3"``: crossing ids from 1 in order of first meeting."""
         return " ".join(f"{s}{c + 1}" for c, s in self.sequence)
 
+    def same_as(self, other: GaussCode) -> bool:
+        """The same diagram: the same word (crossings met in the same order, over or under)
+        and the same handedness at each crossing; where the crossings lie is not compared."""
+        return self.word == other.word and [c.sign for c in self.crossings] == [c.sign for c in other.crossings]
+
     @property
     def alternating(self) -> bool:
         """Over and under alternate along the tie (true of every reduced overhand diagram)."""

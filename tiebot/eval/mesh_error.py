@@ -23,6 +23,4 @@ def vertex_error(estimate: np.ndarray, tpl: ClothTemplate, truth: np.ndarray, tr
 def same_crossings(estimate: np.ndarray, tpl: ClothTemplate, truth: np.ndarray, truth_tpl: ClothTemplate,
                    merge_distance: float = 0.03) -> bool:
     """Whether the midlines' Gauss codes (crossings, over/under, order) are the same."""
-    a = gauss_code(estimate[tpl.midline], merge_distance)
-    b = gauss_code(truth[truth_tpl.midline], merge_distance)
-    return a.word == b.word and [c.sign for c in a.crossings] == [c.sign for c in b.crossings]
+    return gauss_code(estimate[tpl.midline], merge_distance).same_as(gauss_code(truth[truth_tpl.midline], merge_distance))

@@ -40,8 +40,8 @@ from tiebot.perception.keypoints import KeypointDetector
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.render.camera import PinholeCamera
-from tiebot.render.views import caption, contact_sheet, write_png
-from tiebot.stages.keypoints import frame_cloud, keypoint_closeup, recording_camera
+from tiebot.render.views import closeups, contact_sheet, write_png
+from tiebot.stages.keypoints import frame_cloud, keypoint_view, recording_camera
 
 PAPER = {"Iterative": (0.028, 10.68, 14.41), "RS": (0.183, 49.0, 68.76)}  # m, deg, deg (paper Table 3)
 
@@ -102,10 +102,9 @@ def write_tie1(cfg: Config, res, out: Path) -> dict:
     cam = PinholeCamera.from_config(cfg.camera)
     tiles = []
     for _, r in res.table[res.table.method == best].iterrows():
-        img = keypoint_closeup(res.views[r["frame"]], cam, r["_poses"], r["_true"])
-        tiles.append(caption(img, f"tie1 {r['frame']} ({best}): {100 * r['position']:.1f} cm"))
+        tiles.append((*keypoint_view(res.views[r["frame"]], cam, r["_poses"], r["_true"]), f"tie1 {r['frame']} ({best}): {100 * r['position']:.1f} cm"))
     write_text(out / "real_tie1.csv", res.table.drop(columns=["_poses", "_true"]).to_csv(index=False, float_format="%.6g"))
-    write_png(out / "real_tie1.png", contact_sheet(tiles, 4))
+    write_png(out / "real_tie1.png", contact_sheet(closeups(tiles, shared_window=False), 4))
     return {"figure_method": best, **{m: {k: round(float(v), 4) for k, v in res.means.loc[m].items()} for m in res.means.index}}
 
 
@@ -179,9 +178,8 @@ def run(
         cam = frame_camera(seg.calibration, f)
         for m in ("Iterative", "RS"):
             r = per_frame[(per_frame.method == m) & (per_frame.frame == t)].iloc[0]
-            img = keypoint_closeup(f, cam, poses[m, t], truths[t])
-            tiles.append(caption(img, f"{m} frame {t}: {100 * r.position:.1f} cm, z {r.z:.0f}, x {r.x:.0f} deg"))
-    write_png(out / "table3.png", contact_sheet(tiles, 2))
+            tiles.append((*keypoint_view(f, cam, poses[m, t], truths[t]), f"{m} frame {t}: {100 * r.position:.1f} cm, z {r.z:.0f}, x {r.x:.0f} deg"))
+    write_png(out / "table3.png", contact_sheet(closeups(tiles, shared_window=False), 2))
     if real is not None:
         real = write_tie1(cfg, real, out)
     metrics = {

@@ -35,7 +35,7 @@ from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.perception.segment import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.render.camera import PinholeCamera
-from tiebot.render.views import KEYPOINT_COLORS, caption, contact_sheet, crop_around, write_png
+from tiebot.render.views import KEYPOINT_COLORS, closeups, contact_sheet, write_png
 
 log = logging.getLogger(__name__)
 
@@ -64,8 +64,9 @@ def draw_keypoints(img: np.ndarray, cam: PinholeCamera, poses: np.ndarray, axis:
     return out
 
 
-def keypoint_closeup(frame: Frame, cam: PinholeCamera, poses: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
-    """:func:`draw_keypoints` over the frame, cropped to the tie (its mask and the keypoints)."""
+def keypoint_view(frame: Frame, cam: PinholeCamera, poses: np.ndarray, truth: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`draw_keypoints` over the frame, and the pixels (N, 2) a close-up must hold (the
+    tie's mask and the keypoints), for :func:`tiebot.render.views.closeups`."""
     img = draw_keypoints(frame.color, cam, poses, truth=truth)
     pix = [cam.project(poses[:, :3, 3])[0]]
     if truth is not None:
@@ -73,7 +74,7 @@ def keypoint_closeup(frame: Frame, cam: PinholeCamera, poses: np.ndarray, truth:
     if frame.mask is not None and frame.mask.any():
         rows, cols = np.nonzero(frame.mask)
         pix.append(np.c_[cols, rows])
-    return crop_around(img, np.concatenate(pix))
+    return img, np.concatenate(pix)
 
 
 def frame_cloud(rec: Recording, index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,11 +118,11 @@ def predict_recording(cfg: Config, detector: KeypointDetector, tpl: ClothTemplat
             out.write(Frame(index=f.index, t_ns=f.t_ns, color=f.color, depth=f.depth, camera_pose=f.camera_pose,
                             points=f.points, point_colors=f.point_colors, keypoints=poses))
             if f.index in sheet and poses is not None:
-                tiles.append(caption(keypoint_closeup(f, frame_camera(rec.calibration, f), poses, true), f"{case} frame {f.index}"))
+                tiles.append((*keypoint_view(f, frame_camera(rec.calibration, f), poses, true), f"{case} frame {f.index}"))
     table = pd.DataFrame(rows)
     write_text(report_dir / "keypoints" / f"{case}.csv", table.to_csv(index=False, float_format="%.6g"))
     if tiles:
-        write_png(report_dir / "keypoints" / f"{case}.png", contact_sheet(tiles, 4))
+        write_png(report_dir / "keypoints" / f"{case}.png", contact_sheet(closeups(tiles, shared_window=False), 4))
     summary = {"frames": len(rec), "flagged": int((table["flag"] != "").sum()),
                "runtime_s_per_frame_median": round(float(table["runtime_s"].median()), 4)}
     for k in ("position", "z", "x"):

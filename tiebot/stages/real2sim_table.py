@@ -24,7 +24,7 @@ from tiebot.eval.truth import demo_template
 from tiebot.io.atomic import write_text
 from tiebot.io.mesh import read_ply
 from tiebot.io.recording import RecordingError, read_recording
-from tiebot.render.views import caption, contact_sheet, crop_around, write_png
+from tiebot.render.views import closeups, contact_sheet, write_png
 
 CASES = ("flip", "ring_lift", "fold", "knot")
 PAPER_ROW = {"flip": "exp1", "ring_lift": "exp2", "fold": "exp3"}
@@ -67,18 +67,6 @@ def _overlay(frame, cam, renderer, tpl: ClothTemplate, positions: np.ndarray) ->
     return img.astype(np.uint8), np.c_[cols, rows]
 
 
-def _tile_size(pix: np.ndarray, width: int = 640) -> tuple[int, int]:
-    """A tile the shape of the pixels' bounding box (a long tie makes a wide, low tile)."""
-    span = np.ptp(pix, axis=0) + 60 if len(pix) else np.array([4.0, 3.0])
-    return width, int(np.clip(width * span[1] / max(span[0], 1), 160, 480))
-
-
-def _closeups(tiles: list[tuple[np.ndarray, np.ndarray, str]]) -> list[np.ndarray]:
-    """Captioned close-ups of (image, pixels, text) tiles, all cropped to one window."""
-    pix = np.concatenate([p for _, p, _ in tiles])
-    return [caption(crop_around(img, pix, _tile_size(pix)), text) for img, _, text in tiles]
-
-
 def real_tie1(cfg: Config, folder: Path, model_dir: Path, out: Path) -> dict:
     """The alignment and the w/o-FM fit on the real tie1 clouds: ``real_tie1.{csv,png}``; the means."""
     from tiebot.cloth.template import make_tie
@@ -109,7 +97,7 @@ def real_tie1(cfg: Config, folder: Path, model_dir: Path, out: Path) -> dict:
             frame.mask = mask
             img, pix = _overlay(frame, cam, renderer, fit.template, fit.meshes[n])
             tiles.append((img, pix, f"tie1 {n}: {100 * r.to_authors_surface_m:.1f} cm to the authors' mesh"))
-    write_png(out / "real_tie1.png", contact_sheet(_closeups(tiles), 4))
+    write_png(out / "real_tie1.png", contact_sheet(closeups(tiles), 4))
     t = fit.table
     return {"length_scale": round(fit.length_scale, 4), "width_scale": round(fit.width_scale, 4),
             "alignment": {k: round(float(t.iloc[0][k]), 5) for k in ("chamfer_m", "to_authors_surface_m", "keypoint_m")},
@@ -199,7 +187,7 @@ def run(cfg: Config, demo_dir: Path = Path("data/demo"), segment_dir: Path = Pat
                 img, pix = _overlay(f, frame_camera(seg.calibration, f), renderer, tpl, seqs[m0][t])
                 e = frames[(frames.case == case) & (frames.method == m0) & (frames.frame == t)].error_m.iloc[0]
                 tiles.append((img, pix, f"{case} {t} ({LABELS[m0]}): {100 * e:.1f} cm"))
-            write_png(out / f"{case}_overlay.png", contact_sheet(_closeups(tiles), 2))
+            write_png(out / f"{case}_overlay.png", contact_sheet(closeups(tiles), 2))
             f = seg.frames[ts[-1]]
             cam = frame_camera(seg.calibration, f)
             row = [(f.color, np.zeros((0, 2)), f"{case} {ts[-1]}: input")]
@@ -207,7 +195,7 @@ def run(cfg: Config, demo_dir: Path = Path("data/demo"), segment_dir: Path = Pat
                 e = frames[(frames.case == case) & (frames.method == m) & (frames.frame == ts[-1])].error_m.iloc[0]
                 img, pix = _overlay(f, cam, renderer, tpl, seqs[m][ts[-1]])
                 row.append((img, pix, f"{LABELS[m]}: {100 * e:.1f} cm"))
-            sheet += _closeups(row)
+            sheet += closeups(row)
     write_png(out / "contact.png", contact_sheet(sheet, len(methods) + 1) if len({t.shape for t in sheet}) == 1
               else np.vstack([contact_sheet(sheet[i:i + len(methods) + 1], len(methods) + 1) for i in range(0, len(sheet), len(methods) + 1)]))
     metrics = {case: {m: {"error_m": round(float(err.loc[case, m]), 5), "gauss_share": round(float(gauss.loc[case, m]), 4)}
