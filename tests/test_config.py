@@ -40,3 +40,21 @@ def test_unknown_profile_and_missing_file(tmp_path):
     bad.write_text("camera: [unclosed")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load(bad)
+
+
+def test_segment_hfm_overrides_merge_deeply_and_fail_at_load():
+    seg = {"case": "knot", "index": 1, "prev": "knot-0"}
+    base = {"hfm": {"hand": {"hold_radius": 0.03, "seen_distance": 0.02}}}
+    cfg = resolve({"mesh_sequence": {**base, "segments": {"knot-1": {**seg, "hfm": {"settle_steps": 7, "hand": {"hold_radius": 0.05}}}}}})
+    hfm = cfg.mesh_sequence.segment_hfm("knot-1")
+    # The override changes its own keys only: the other hand setting stays as hfm.hand has it.
+    assert hfm.settle_steps == 7 and hfm.hand.hold_radius == 0.05 and hfm.hand.seen_distance == 0.02
+    assert cfg.mesh_sequence.segment_hfm("knot-0").hand.hold_radius == 0.03  # no overrides
+    with pytest.raises(ConfigError, match=r"segments\.knot-1\.hfm.*hand.*hold_radus"):
+        resolve({"mesh_sequence": {"segments": {"knot-1": {**seg, "hfm": {"hand": {"hold_radus": 0.05}}}}}})
+
+
+def test_default_camera_is_the_demo_camera():
+    # Config() without params.yaml gets the camera the demo uses (800 x 600, 75 x 59 degrees).
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    assert resolve({}).camera == resolve(raw).camera

@@ -404,7 +404,17 @@ class MeshSequenceConfig(_Strict):
         for key, spec in self.segments.items():
             if key != f"{spec.case}-{spec.index}":
                 raise ValueError(f"segment {key!r} must be named '{spec.case}-{spec.index}'")
+            try:  # a wrong nested override (hfm.hand.*) fails at load, not when its stage runs
+                self.segment_hfm(key)
+            except ValidationError as exc:
+                raise ValueError(f"segments.{key}.hfm: {exc.errors()[0]['loc']}: {exc.errors()[0]['msg']}") from None
         return self
+
+    def segment_hfm(self, key: str) -> HFMConfig:
+        """``hfm`` with segment ``key``'s overrides deep-merged in (``{hand: {hold_radius: ..}}``
+        changes that radius only; the other hand settings stay as ``hfm.hand`` has them)."""
+        overrides = self.segments[key].hfm if key in self.segments else {}
+        return HFMConfig.model_validate(_deep_merge(self.hfm.model_dump(), overrides))
 
 
 class Config(_Strict):

@@ -56,9 +56,7 @@ def segment_frames(phases: list[int], n_frames: int, index: int, path: Path) -> 
 
 def hfm_params(cfg: Config, key: str) -> HFMParams:
     """The HFM settings of segment ``key``: ``mesh_sequence.hfm`` with the segment's overrides."""
-    ms = cfg.mesh_sequence
-    overrides = ms.segments[key].hfm if key in ms.segments else {}
-    return HFMParams(**(ms.hfm.model_dump() | overrides))
+    return cfg.mesh_sequence.segment_hfm(key)
 
 
 def _digest(*parts) -> str:
