@@ -1,0 +1,77 @@
+"""PROTOTYPE, not used by the pipeline: is Table 3's position error a spread peak or a whole
+keypoint in the wrong place?
+
+On Table 3's own Iterative checkpoints (models/keypoints/table3/iterative_<t>.pt) and test clouds,
+decode as the pipeline does (``base``) and mode-seeking (``mode<r>``: only the top points within
+``r`` m of the top point with the most probability within ``r``), and print the errors and,
+per frame, each predicted keypoint's distance to every true keypoint.
+
+    python scripts/prototypes/decode_modes.py
+
+Measured 2026-12-16 at 88cc561 (2-core CPU, 6 s): position base 0.0495 m, mode 2 / 3 / 5 cm
+0.0556 / 0.0516 / 0.0499 m, z and x within 1.5°. The narrow tip (keypoint 4) lies 2.4 cm
+(frame 58) and 6 cm (frame 78) from the *true keypoint 2*, in the knot: the whole peak is there.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from tiebot.cloth.keypoint_frames import orthonormal_frame
+from tiebot.cloth.template import load_template
+from tiebot.config import load
+from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
+from tiebot.eval.truth import demo_template
+from tiebot.io.recording import read_recording
+from tiebot.nets.keypoint_train import load_checkpoint
+from tiebot.perception.keypoints import KeypointDetector
+from tiebot.stages.keypoint_table import test_frames
+from tiebot.stages.keypoints import frame_cloud
+
+
+def decode_mode(points, prob, normal, direction, params, radius):
+    """Poses (K, 4, 4) from the top points near the densest top point of each keypoint."""
+    n, k = prob.shape
+    top = max(1, int(round(params.top_share * n)))
+    poses = np.tile(np.eye(4), (k, 1, 1))
+    for j in range(k):
+        idx = np.argpartition(-prob[:, j], top - 1)[:top]
+        tops = points[idx]
+        tree = cKDTree(tops)
+        mass = np.array([prob[idx[tree.query_ball_point(p, radius)], j].sum() for p in tops])
+        keep = idx[np.linalg.norm(tops - tops[np.argmax(mass)], axis=1) < radius]
+        w = prob[keep, j] / prob[keep, j].sum()
+        a = prob[keep, j] ** params.axis_power
+        a = a / a.sum()
+        poses[j, :3, :3] = orthonormal_frame(a @ normal[keep], a @ direction[keep])
+        poses[j, :3, 3] = w @ points[keep]
+    return poses
+
+
+def main() -> None:
+    cfg = load("params.yaml")
+    ev = cfg.keypoints.eval
+    tpl = load_template(Path("data/templates/tie.ply"))
+    truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
+    ttpl = demo_template(cfg, truth)
+    rows = []
+    for t in test_frames(len(truth), ev.frames):
+        net, _, _ = load_checkpoint(Path(f"models/keypoints/table3/iterative_{t:04d}.pt"))
+        kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode).predict(*frame_cloud(seg, t))
+        true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
+        variants = {"base": kp.poses}
+        for r in (0.02, 0.03, 0.05):
+            variants[f"mode{r}"] = decode_mode(arr["points"], arr["prob"], arr["normal"], arr["direction"], cfg.keypoints.decode, r)
+        for name, poses in variants.items():
+            e = pose_errors(poses, true)
+            rows += [dict(variant=name, frame=t, keypoint=k, **{m: float(x[k]) for m, x in e.items()}) for k in range(len(true))]
+        d = np.linalg.norm(kp.poses[:, None, :3, 3] - true[None, :, :3, 3], axis=2)
+        print(f"frame {t}: distance (m) of predicted keypoint k (rows) to true keypoint j (columns)\n{d.round(3)}")
+    df = pd.DataFrame(rows)
+    print(df.groupby("variant")[["position", "z", "x"]].mean())
+
+
+if __name__ == "__main__":
+    main()
