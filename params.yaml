@@ -202,6 +202,7 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
       max_step: 0.15      # m between frames
       hold_radius: 0.03   # an unseen vertex this near the hand is held, until the cloud sees it again
       seen_distance: 0.01
+      hidden_margin: 0.02 # m: the depth of t-1 this far in front of a vertex hides it (fold-0, Ours: 0.0896 -> 0.0488 m; docs/real2sim.md)
       motion_radius: 0.06 # a held vertex moves by the median motion of the hand points this near it
   cpd: {alpha: 2.0, beta: 0.1, iterations: 50, points: 1500}
   align: {side: auto, scale: false, settle_steps: 300}

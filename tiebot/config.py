@@ -326,6 +326,7 @@ class HandConfig(_Strict):
     max_step: float = Field(0.15, gt=0, description="a hand point moving farther between frames is dropped")
     hold_radius: float = Field(0.03, gt=0, description="a vertex unseen and this near a hand point is held by the hand")
     seen_distance: float = Field(0.01, gt=0, description="a vertex within this of the cloud is seen (and let go)")
+    hidden_margin: float | None = Field(0.02, gt=0, description="a vertex behind the depth of t-1 by more than this is hidden (under the hand or a lifted layer) and unseen, whatever the cloud; null: only the cloud decides")
     motion_radius: float = Field(0.06, gt=0, description="a held vertex moves by the median motion of the hand points within this")
 
 

@@ -55,3 +55,19 @@ def test_no_hand_and_a_missing_mask():
     bad.mask = None
     with pytest.raises(ValueError, match="frame 1"):
         hand_motion(calib, _frame(0, 0), bad, HandConfig())
+
+
+def test_hidden_points_lie_behind_the_depth_of_frame_t_minus_1():
+    before, after = _frame(0, 0), _frame(1, SHIFT)
+    motion = hand_motion(Calibration(K, W, H), before, after, HandConfig())
+    assert motion.camera is not None and motion.depth is before.depth
+    # Under the hand (5 cm above the table) a point on the table is hidden; beside it, or on
+    # the hand's own surface, it is not; outside the image nothing can be told.
+    cam = PinholeCamera(K, W, H, POSE)
+    under = cam.backproject(before.depth, mask=np.pad(np.ones((1, 1), bool), ((220, H - 221), (340, W - 341))))[0]
+    under_table = under * [1, 1, 0]
+    beside = under_table + [0.2, 0.0, 0.0]
+    far_out = np.array([[5.0, 0.0, 0.0]])
+    hidden = motion.hidden(np.vstack([under_table, under, beside, far_out]), margin=0.02)
+    np.testing.assert_array_equal(hidden, [True, False, False, False])
+    assert not motion.hidden(under_table, margin=0.06).any()  # the hand is only 5 cm in front

@@ -255,3 +255,27 @@ def test_guard_drops_the_keypoint_before_the_cloud_controls_there(world, monkeyp
         assert calls[1] == ([2], True, True) and note == "cloud controls there and keypoints 2 dropped"
     else:
         assert len(calls) == 1 and note == "keypoints 2 dropped"
+
+
+def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world):
+    from tiebot.render.camera import PinholeCamera, look_at
+
+    cfg, tpl, _, rest = world
+    hp = HFMParams().hand
+    tip = tpl.uv[:, 0] > 0.95
+    cloud = cloud_of(tpl, rest)  # the cloud passes within seen_distance of every vertex
+    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    lift = [0.0, 0.0, 0.04]
+    centre = rest[tip].mean(axis=0)
+    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
+                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
+    z_tip = 1.0 - rest[tip][:, 2].mean()
+    covered = np.full((120, 160), z_tip - 0.05, np.float32)  # something 5 cm above the tip's layer
+    held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], hp)
+    assert tip[held].sum() >= tip.sum() - 1 and set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0])
+    np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # The depth shows the tip itself (nothing in front), or the check is off: the cloud decides, and it sees the tip.
+    open_view = np.full((120, 160), z_tip, np.float32)
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, open_view), [], hp)[0]) == 0
+    off = hp.model_copy(update={"hidden_margin": None})
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], off)[0]) == 0

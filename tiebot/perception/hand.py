@@ -26,15 +26,33 @@ from tiebot.render.camera import PinholeCamera
 class HandMotion:
     """The hand from frame t-1 to t: points ``start`` (H, 3) m of frame t-1 and the same points
     ``end`` (H, 3) in frame t (H may be 0: no hand seen), and ``cloth`` (N, 3), the segmented
-    cloud of frame t-1 (what of the cloth was seen while the hand was there)."""
+    cloud of frame t-1 (what of the cloth was seen while the hand was there); ``camera`` and
+    ``depth`` (rows, cols) m are frame t-1's view, for :meth:`hidden`."""
 
     start: np.ndarray
     end: np.ndarray
     cloth: np.ndarray
+    camera: PinholeCamera | None = None
+    depth: np.ndarray | None = None
 
     @property
     def seen(self) -> bool:
         return len(self.start) > 0
+
+    def hidden(self, points: np.ndarray, margin: float) -> np.ndarray:
+        """(N,) whether frame t-1's depth lies more than ``margin`` m in front of each point
+        (N, 3): something (the hand, a lifted layer) stood between it and the camera. False
+        where that cannot be told (no view, outside the image, no depth)."""
+        out = np.zeros(len(points), bool)
+        if self.camera is None or self.depth is None:
+            return out
+        uv, z = self.camera.project(points)
+        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside = np.nonzero((c >= 0) & (c < self.camera.width) & (r >= 0) & (r < self.camera.height) & (z > 0))[0]
+        d = np.asarray(self.depth, np.float64)[r[inside], c[inside]]
+        ok = np.isfinite(d) & (d > 0)
+        out[inside[ok]] = d[ok] < z[inside[ok]] - margin
+        return out
 
 
 def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandConfig, flow: TwoWayFlow | None = None) -> HandMotion:
@@ -53,9 +71,9 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
         if f.mask is None or f.points is None:
             raise ValueError(f"frame {f.index}: no cloth mask or segmented cloud (run the segment stage)")
     cloth = np.asarray(before.points, np.float64)
-    none = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloth)
     cam0, cam1 = (PinholeCamera(np.asarray(calib.K, float), calib.width, calib.height,
                                 f.camera_pose if f.camera_pose is not None else np.eye(4)) for f in (before, after))
+    none = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloth, cam0, before.depth)
     pts, rc = cam0.backproject(before.depth, mask=~before.mask)
     keep = (pts[:, 2] > params.min_height) & (pts[:, 2] < params.max_height)
     pts, rc = pts[keep], rc[keep]
@@ -74,4 +92,4 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
     ok = np.linalg.norm(x1 - x0, axis=1) < params.max_step  # a flow jump onto the background
     if ok.sum() < params.min_points:
         return none
-    return HandMotion(x0[ok], x1[ok], cloth)
+    return HandMotion(x0[ok], x1[ok], cloth, cam0, before.depth)

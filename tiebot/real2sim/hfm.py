@@ -195,8 +195,9 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         held: vertices held after frame t-2 (the previous call's first output).
         params: radii, m.
 
-    A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``)
-    and a hand point lies within ``hold_radius``; once held it stays held while unseen and while
+    A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``,
+    or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
+    within ``hold_radius``; once held it stays held while unseen and while
     the hand is in view. Each moves by the median motion of the hand points within
     ``motion_radius`` (all the hand's points if none is). A frame with no hand in view lets go
     of everything: a vertex held then would be pinned where Y_{t-1} has it with nothing to
@@ -208,6 +209,10 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     if not motion.seen:
         return np.zeros(0, np.int64), np.zeros((0, 3))
     unseen = cKDTree(motion.cloth).query(mesh)[0] > params.seen_distance if len(motion.cloth) else np.ones(len(mesh), bool)
+    if params.hidden_margin is not None:
+        # A vertex under the hand or a lifted layer is not seen, though the cloud may pass near
+        # it: an estimate lagging below the carried part has its vertices on the layer under it.
+        unseen |= motion.hidden(mesh, params.hidden_margin)
     hand = cKDTree(motion.start)
     held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
