@@ -40,6 +40,13 @@ Variants:
         knot-3 0.0603 -> 0.0671 (knot-0, -1, -5 within 0.1 mm): not adopted. The fold's tip is
         left 46 cm behind the hand by frame 22; 8 pulls a frame of at most 15 cm, each on the
         nearest vertex, crumple the narrow half rather than lay it out.
+    hand_depth_seen: a vertex also counts as unseen where frame t-1's depth lies more than
+        ``--margin`` in front of it (under the hand or a lifted layer); ``--variant-hidden grasp``
+        lets the hand newly hold such vertices, ``keep`` only keeps holding them. Measured
+        2026-12-16 with --margin 0.02 (Ours, stored starts, stored -> variant, m): grasp fold-0
+        0.0896 -> 0.0488, knot-4 0.0929 -> 0.0907, ring_lift-0 0.0141 -> 0.0161, the rest within
+        0.2 mm; keep fold-0 0.0892, ring_lift-0 0.0141. Adopted (grasp) as hand.hidden_margin
+        in 1c13da5, so the pipeline now does what ``grasp`` does.
     perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
         ``--noise-seed``), to measure how far a chained run moves from so small a change.
 """
