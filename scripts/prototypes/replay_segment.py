@@ -46,7 +46,8 @@ Variants:
         2026-12-16 with --margin 0.02 (Ours, stored starts, stored -> variant, m): grasp fold-0
         0.0896 -> 0.0488, knot-4 0.0929 -> 0.0907, ring_lift-0 0.0141 -> 0.0161, the rest within
         0.2 mm; keep fold-0 0.0892, ring_lift-0 0.0141. Adopted (grasp) as hand.hidden_margin
-        in 1c13da5, so the pipeline now does what ``grasp`` does.
+        in 1c13da5 and removed here: the pipeline now does what ``grasp`` did (compare with
+        ``mesh_sequence.hfm.hand.hidden_margin: null`` in params.yaml).
     perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
         ``--noise-seed``), to measure how far a chained run moves from so small a change.
 """
@@ -114,10 +115,9 @@ def main() -> None:
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
     ap.add_argument("--share", type=float, default=0.3)
-    ap.add_argument("--variant-hidden", default="keep", choices=["keep", "grasp"], help="hand_depth_seen: what hidden vertices do")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
-    fs = {"frame": None, "drops": [], "side_pulls": [], "hidden_held": []}  # free_space: the frame being fitted, and what it dropped
+    fs = {"frame": None, "drops": [], "side_pulls": []}  # free_space: the frame being fitted, and what it dropped
 
     import pandas as pd
 
@@ -287,45 +287,6 @@ def main() -> None:
             return verts, np.array(targets)[first]
 
         hfm.cloud_controls = cloud_controls
-    elif a.variant == "hand_depth_seen":
-        from scipy.spatial import cKDTree
-
-        from tiebot.perception.segment import frame_camera as _cam
-
-        def hand_grasp(mesh, motion, held, params):
-            """As hfm.hand_grasp, but a vertex counts as seen only if the depth image of t-1 does
-            not lie more than ``--margin`` in front of it (a layer or the hand above it hides it)."""
-            held = np.asarray(held, np.int64)
-            if not motion.seen:
-                return np.zeros(0, np.int64), np.zeros((0, 3))
-            unseen = cKDTree(motion.cloth).query(mesh)[0] > params.seen_distance if len(motion.cloth) else np.ones(len(mesh), bool)
-            rec = seg.frames[fs["frame"].index - 1]
-            cam = _cam(seg.calibration, rec)
-            uv, z = cam.project(mesh)
-            c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
-            inside = np.nonzero((c >= 0) & (c < cam.width) & (r >= 0) & (r < cam.height) & (z > 0))[0]
-            d = np.asarray(rec.depth, np.float64)[r[inside], c[inside]]
-            hidden = np.zeros(len(mesh), bool)
-            ok = np.isfinite(d) & (d > 0)
-            hidden[inside[ok]] = d[ok] < z[inside[ok]] - a.margin
-            fs["hidden_held"].append((fs["frame"].index, int((hidden & ~unseen)[held].sum()) if len(held) else 0))
-            hand = cKDTree(motion.start)
-            if a.variant_hidden == "grasp":  # hidden vertices may also be newly held
-                unseen |= hidden
-                held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
-                held = held[unseen[held]]
-            else:  # "keep": new holds as before; a held vertex is let go only when the camera does see it
-                held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
-                held = held[(unseen | hidden)[held]]
-            if not len(held):
-                return held, np.zeros((0, 3))
-            step = motion.end - motion.start
-            fallback = np.median(step, axis=0)
-            near = hand.query_ball_point(mesh[held], params.motion_radius)
-            disp = np.stack([np.median(step[i], axis=0) if len(i) else fallback for i in near])
-            return held, mesh[held] + disp
-
-        hfm.hand_grasp = hand_grasp
     elif a.variant == "perturb":
         pass  # below, on the start mesh
     elif a.variant:
@@ -389,8 +350,6 @@ def main() -> None:
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")
     log("RESULT per frame (frame, new, stored, held, guard): " + str([(int(i), round(float(e), 3), round(float(o), 3), int(h), g)
                                                                       for i, e, o, h, g in zip(new.index, new.error_m, old[a.method], new.held, new.guard)]))
-    if a.variant == "hand_depth_seen":
-        log(f"RESULT hand_depth_seen (frame, held vertices kept because hidden): {fs['hidden_held']}")
     if a.variant == "cloud_side":
         log(f"RESULT cloud_side (frame, side-mismatched points, unexplained points): {fs['side_pulls']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
