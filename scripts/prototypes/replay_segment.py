@@ -48,6 +48,15 @@ Variants:
         0.2 mm; keep fold-0 0.0892, ring_lift-0 0.0141. Adopted (grasp) as hand.hidden_margin
         in 1c13da5 and removed here: the pipeline now does what ``grasp`` did (compare with
         ``mesh_sequence.hfm.hand.hidden_margin: null`` in params.yaml).
+    oracle_matches: every match's target is replaced by where the material its start pixel
+        shows truly is at t (the demo's UV and mesh): an upper bound for the match stage.
+        Measured 2026-12-16 (Ours, fold-0): 0.0488 -> 0.0825 m (docs/real2sim.md: perfect
+        matches do not fix the fold).
+    kp_blend: a key region moves only ``--weight`` of the way to its detection (position and
+        turn), hedging a detector that is right about a third of the time where HFM uses it.
+        Measured 2026-12-16 with --weight 0.5 (Ours, stored starts, stored -> variant, m):
+        ring_lift-0 0.0161 -> 0.0135, but flip-0 0.0110 -> 0.0114, knot-2 0.0281 -> 0.0340,
+        fold-0 0.0488 -> 0.0703: not adopted.
     perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
         ``--noise-seed``), to measure how far a chained run moves from so small a change.
 """
@@ -114,6 +123,7 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=1e-4)
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
+    ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
@@ -121,6 +131,7 @@ def main() -> None:
 
     import pandas as pd
 
+    from tiebot.cloth.material import transfer
     from tiebot.cloth.sim import ClothSim
     from tiebot.eval.mesh_error import same_crossings, vertex_error
     from tiebot.nets.keypoint_train import load_checkpoint
@@ -289,6 +300,19 @@ def main() -> None:
         hfm.cloud_controls = cloud_controls
     elif a.variant == "perturb":
         pass  # below, on the start mesh
+    elif a.variant == "oracle_matches":
+        pass  # below, on the frames
+    elif a.variant == "kp_blend":
+        goals_of = hfm.keypoint_goals
+
+        def keypoint_goals(mesh, tpl, poses, params, use_frames):
+            regions, centres, goals = goals_of(mesh, tpl, poses, params, use_frames)
+            w = a.weight
+            goals = [hfm.Pose(c + w * (np.asarray(g.position) - c), None if g.rotation is None else w * np.asarray(g.rotation))
+                     for c, g in zip(centres, goals)]
+            return regions, centres, goals
+
+        hfm.keypoint_goals = keypoint_goals
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
@@ -325,6 +349,32 @@ def main() -> None:
         out[inside[ok]] = d[ok] > z[inside[ok]] + a.margin
         return out
 
+    if a.variant == "oracle_matches":
+        from dataclasses import replace
+
+        from tiebot.cloth.material import MaterialLocator
+
+        loc = MaterialLocator(ttpl.uv, ttpl.faces)
+
+        def oracle(f):
+            """``f`` with each match's target replaced by where the material its start pixel shows
+            truly is at t (``--share``: the share of matches corrected, the tip-most first)."""
+            if f.matches is None or len(f.matches) == 0:
+                return f
+            m = f.matches.copy()
+            uv0 = truth.frames[f.index - 1].uv_gt
+            H, W = uv0.shape[:2]
+            r = np.clip(np.rint(m[:, 1]).astype(int), 0, H - 1)
+            c = np.clip(np.rint(m[:, 0]).astype(int), 0, W - 1)
+            target = loc.points(truth.frames[f.index].mesh_gt[0], uv0[r, c])
+            ok = np.isfinite(target).all(axis=1)
+            err = np.linalg.norm(m[:, 7:10] - np.where(ok[:, None], target, 0), axis=1)
+            fs["drops"].append((f.index, int(ok.sum()), round(float(np.max(err[ok], initial=0)), 3)))
+            m[ok, 7:10] = target[ok]
+            return replace(f, matches=m.astype(np.float32))
+
+        frames = [oracle(f) for f in frames]
+
     def tracked(frames):
         for f in frames:
             fs["frame"] = f
@@ -336,8 +386,13 @@ def main() -> None:
     for f, r in zip(frames, hfm.estimate(sim, tpl, tracked(frames), start, hfm.METHODS[a.method], params, detect=detect,
                                           samples=samples, held=held)):
         gt = truth.frames[f.index].mesh_gt[0]
+        tip = int(tpl.midline[-1])
+        true_tip = transfer(ttpl.uv, ttpl.faces, gt, tpl.uv[[tip]])[0]
+        hu = tpl.uv[np.asarray(r.extra["held"], np.int64), 0]
         rows.append({"frame": f.index, "error_m": vertex_error(r.positions, tpl, gt, ttpl), "gauss_ok": same_crossings(r.positions, tpl, gt, ttpl),
-                     "guard": r.extra["guard"], "held": len(r.extra["held"]), "intersections": r.intersections})
+                     "guard": r.extra["guard"], "held": len(r.extra["held"]), "intersections": r.intersections,
+                     "tip_error_m": float(np.linalg.norm(r.positions[tip] - true_tip)), "true_tip_x": float(true_tip[0]),
+                     "tip_x": float(r.positions[tip, 0]), "held_u": (round(float(hu.min()), 2), round(float(hu.max()), 2)) if len(hu) else None})
     if a.save is not None:
         a.save.mkdir(parents=True, exist_ok=True)
         np.save(a.save / "last.npy", r.positions)
@@ -352,6 +407,10 @@ def main() -> None:
                                                                       for i, e, o, h, g in zip(new.index, new.error_m, old[a.method], new.held, new.guard)]))
     if a.variant == "cloud_side":
         log(f"RESULT cloud_side (frame, side-mismatched points, unexplained points): {fs['side_pulls']}")
+    log("RESULT tip (frame, tip error m, tip x, true tip x, held u range): " + str([
+        (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
+    if a.variant == "oracle_matches":
+        log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
         log(f"RESULT {a.variant} drops (frame, [(keypoint, share seen through)]): {fs['drops']}")
 
