@@ -123,6 +123,7 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=1e-4)
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
+    ap.add_argument("--hidden-margin", default="params", help="override mesh_sequence.hfm.hand.hidden_margin (m, or 'null')")
     ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
@@ -320,6 +321,9 @@ def main() -> None:
     st = segment_start(a.key, a.method)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
         st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held"))
+    if a.hidden_margin != "params":
+        margin = None if a.hidden_margin == "null" else float(a.hidden_margin)
+        params = params.model_copy(update={"hand": params.hand.model_copy(update={"hidden_margin": margin})})
     if a.start is not None:
         start, held = np.load(a.start / "last.npy"), json.loads((a.start / "held.json").read_text())
     elif a.variant == "perturb":
