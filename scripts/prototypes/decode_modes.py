@@ -11,6 +11,10 @@ per frame, each predicted keypoint's distance to every true keypoint.
 Measured 2026-12-16 at 88cc561 (2-core CPU, 6 s): position base 0.0495 m, mode 2 / 3 / 5 cm
 0.0556 / 0.0516 / 0.0499 m, z and x within 1.5°. The narrow tip (keypoint 4) lies 2.4 cm
 (frame 58) and 6 cm (frame 78) from the *true keypoint 2*, in the knot: the whole peak is there.
+
+``chord``: the pipeline's decoding with each keypoint's x (and y) flipped to agree with the chord
+between its neighbours' decoded positions (k-1 to k+1). Measured 2026-12-16: x 32.40 -> 32.00 deg
+(docs/keypoints.md); in the knot the true x disagrees with the true chord in 4 of 20 keypoints.
 """
 
 from pathlib import Path
@@ -50,6 +54,16 @@ def decode_mode(points, prob, normal, direction, params, radius):
     return poses
 
 
+def chord_sign(poses):
+    """``poses`` (K, 4, 4) with x and y negated where x points against the chord p[k+1] - p[k-1]."""
+    p, out = poses[:, :3, 3], poses.copy()
+    for k in range(len(p)):
+        chord = p[min(k + 1, len(p) - 1)] - p[max(k - 1, 0)]
+        if poses[k, :3, 0] @ chord < 0:
+            out[k, :3, :2] = -poses[k, :3, :2]  # z kept: still right-handed
+    return out
+
+
 def main() -> None:
     cfg = load("params.yaml")
     ev = cfg.keypoints.eval
@@ -61,7 +75,7 @@ def main() -> None:
         net, _, _ = load_checkpoint(Path(f"models/keypoints/table3/iterative_{t:04d}.pt"))
         kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode).predict(*frame_cloud(seg, t))
         true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
-        variants = {"base": kp.poses}
+        variants = {"base": kp.poses, "chord": chord_sign(kp.poses)}
         for r in (0.02, 0.03, 0.05):
             variants[f"mode{r}"] = decode_mode(arr["points"], arr["prob"], arr["normal"], arr["direction"], cfg.keypoints.decode, r)
         for name, poses in variants.items():
