@@ -236,7 +236,7 @@ def main() -> None:
     elif a.variant == "cloud_side":
         from scipy.spatial import cKDTree
 
-        from tiebot.perception.segment import frame_camera as _cam
+        from tiebot.render.camera import frame_camera as _cam
 
         front_rgb = np.array(load_cfg().render.front_color) / 255
         back_rgb = np.array(load_cfg().render.back_color) / 255
@@ -336,7 +336,7 @@ def main() -> None:
         def detect(points, colours):
             return det.predict(points, colours)[0].poses
 
-    from tiebot.perception.segment import frame_camera
+    from tiebot.render.camera import frame_camera
 
     seg = st["seg"]
 

@@ -5,7 +5,7 @@ import pytest
 
 from tiebot.config import Config
 from tiebot.perception.match import MatcherError, filter_and_lift, make_matcher, motion_outliers
-from tiebot.perception.segment import frame_camera
+from tiebot.render.camera import frame_camera
 
 from .conftest import render_tie_frames
 

@@ -19,7 +19,7 @@ from tiebot.config import HandConfig
 from tiebot.io.recording import Calibration, Frame
 from tiebot.perception.flow import TwoWayFlow, grey
 from tiebot.perception.match import lift
-from tiebot.render.camera import PinholeCamera
+from tiebot.render.camera import PinholeCamera, frame_camera
 
 
 @dataclass
@@ -71,8 +71,7 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
         if f.mask is None or f.points is None:
             raise ValueError(f"frame {f.index}: no cloth mask or segmented cloud (run the segment stage)")
     cloth = np.asarray(before.points, np.float64)
-    cam0, cam1 = (PinholeCamera(np.asarray(calib.K, float), calib.width, calib.height,
-                                f.camera_pose if f.camera_pose is not None else np.eye(4)) for f in (before, after))
+    cam0, cam1 = frame_camera(calib, before), frame_camera(calib, after)
     none = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloth, cam0, before.depth)
     pts, rc = cam0.backproject(before.depth, mask=~before.mask)
     keep = (pts[:, 2] > params.min_height) & (pts[:, 2] < params.max_height)

@@ -35,7 +35,7 @@ from tiebot.nets.weights import local_weights
 from tiebot.perception.colour import ColourModel, to_lab
 from tiebot.perception.flow import TwoWayFlow
 from tiebot.perception.flow import grey as to_grey
-from tiebot.render.camera import PinholeCamera
+from tiebot.render.camera import frame_camera
 
 _PROMPT_HINT = (
     "give a prompt in params.yaml: segment.prompt.box: [u0, v0, u1, v1] (pixels around the tie in the "
@@ -64,12 +64,6 @@ class Segmenter(Protocol):
     """What the ``segment`` stage needs of a segmenter: frames in order, one mask each."""
 
     def segment(self, frame: Frame) -> SegmentResult: ...
-
-
-def frame_camera(calib: Calibration, frame: Frame) -> PinholeCamera:
-    """The frame's pinhole camera (identity pose when the recording has none)."""
-    pose = frame.camera_pose if frame.camera_pose is not None else np.eye(4)
-    return PinholeCamera(np.asarray(calib.K, float), calib.width, calib.height, pose)
 
 
 def world_points(calib: Calibration, frame: Frame) -> np.ndarray:

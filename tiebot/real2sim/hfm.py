@@ -13,11 +13,13 @@ For frame t, from the estimate Y_{t-1}:
   that moves too fast for the flow (a hand-carried tip: no match survives) would otherwise be
   left behind for good;
 * **the hand** (``use_hand``, not in the paper): a part the hand carries is hidden by it, so
-  neither of the above reaches it. A vertex of Y_{t-1} that the cloud of t-1 does not see and
-  that lies within ``hand.hold_radius`` of the hand's points is *held*; it stays held, frame
-  after frame, until the cloud sees it again, and each frame it is pinned and moved by the
-  median 3-D motion of the hand points near it (:func:`hand_grasp`,
-  :mod:`tiebot.perception.hand`). The held set is the loop's only state from frame to frame;
+  neither of the above reaches it. A vertex of Y_{t-1} that frame t-1 does not see (no cloud
+  point within ``hand.seen_distance``, or the depth of t-1 more than ``hand.hidden_margin`` in
+  front of it: under the hand or a lifted layer) and that lies within ``hand.hold_radius`` of
+  the hand's points is *held*; it stays held, frame after frame, while unseen and while the
+  hand is in view, and each frame it is pinned and moved by the median 3-D motion of the hand
+  points near it (:func:`hand_grasp`, :mod:`tiebot.perception.hand`). The held set is the
+  loop's only state from frame to frame;
 * **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
   reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
   the detected one; detections farther than ``keypoint_max_jump`` from Y_{t-1} are dropped,

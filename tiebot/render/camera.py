@@ -98,3 +98,11 @@ class PinholeCamera:
         )
         eye = centre + [0.0, 0.0, hi[2] - centre[2] + max(h, self.near * 2)]
         return self.with_pose(look_at(eye, centre, (0.0, 1.0, 0.0)))
+
+
+def frame_camera(calib, frame) -> PinholeCamera:
+    """The camera of one recorded frame: the recording's intrinsics (``calib``, a
+    :class:`tiebot.io.recording.Calibration`) at the frame's ``camera_pose`` (identity when the
+    recording has none)."""
+    pose = frame.camera_pose if frame.camera_pose is not None else np.eye(4)
+    return PinholeCamera(np.asarray(calib.K, float), calib.width, calib.height, pose)

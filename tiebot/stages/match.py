@@ -28,7 +28,7 @@ from tiebot.eval.truth import demo_template
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Frame, Recording, RecordingError, RecordingWriter, read_recording
 from tiebot.perception.match import MatchResult, filter_and_lift, make_matcher
-from tiebot.perception.segment import frame_camera
+from tiebot.render.camera import frame_camera
 from tiebot.render.views import write_png
 
 log = logging.getLogger(__name__)

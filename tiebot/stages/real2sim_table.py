@@ -112,7 +112,7 @@ def run(cfg: Config, demo_dir: Path = Path("data/demo"), segment_dir: Path = Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tiebot.perception.segment import frame_camera
+    from tiebot.render.camera import frame_camera
     from tiebot.render.rgbd import Renderer
 
     methods = list(cfg.mesh_sequence.methods)

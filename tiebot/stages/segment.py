@@ -24,7 +24,8 @@ from tiebot.config import Config
 from tiebot.eval.perception import mask_iou
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Frame, RecordingWriter, read_recording
-from tiebot.perception.segment import frame_camera, make_segmenter
+from tiebot.perception.segment import make_segmenter
+from tiebot.render.camera import frame_camera
 from tiebot.render.views import caption, contact_sheet, write_png
 
 log = logging.getLogger(__name__)
