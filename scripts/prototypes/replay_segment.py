@@ -52,6 +52,9 @@ Variants:
         shows truly is at t (the demo's UV and mesh): an upper bound for the match stage.
         Measured 2026-12-16 (Ours, fold-0): 0.0488 -> 0.0825 m (docs/real2sim.md: perfect
         matches do not fix the fold).
+    guard_log: no change to the loop; logs, for each frame the topology guard redoes, the new
+        intersecting pairs, how many of the hand's held vertices lie near them, and the u range
+        of the vertices near them.
     kp_blend: a key region moves only ``--weight`` of the way to its detection (position and
         turn), hedging a detector that is right about a third of the time where HFM uses it.
         Measured 2026-12-16 with --weight 0.5 (Ours, stored starts, stored -> variant, m):
@@ -303,6 +306,20 @@ def main() -> None:
         pass  # below, on the start mesh
     elif a.variant == "oracle_matches":
         pass  # below, on the frames
+    elif a.variant == "guard_log":
+        guard = hfm._guard
+
+        def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
+            pairs = hfm.self_intersections(first[0], tpl.faces)
+            if len(pairs) > base:
+                near = hfm._vertices_near(first[0], pairs, tpl, params.keypoint_radius)
+                held = np.asarray(hand[0] if hand is not None else [], np.int64)
+                hit = np.intersect1d(held, near)
+                fs["drops"].append((fs["frame"].index, len(pairs) - base, len(held), len(hit),
+                                    (round(float(tpl.uv[near, 0].min()), 2), round(float(tpl.uv[near, 0].max()), 2)) if len(near) else None))
+            return guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
+
+        hfm._guard = _guard
     elif a.variant == "kp_blend":
         goals_of = hfm.keypoint_goals
 
@@ -413,6 +430,8 @@ def main() -> None:
         log(f"RESULT cloud_side (frame, side-mismatched points, unexplained points): {fs['side_pulls']}")
     log("RESULT tip (frame, tip error m, tip x, true tip x, held u range): " + str([
         (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
+    if a.variant == "guard_log":
+        log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
     if a.variant == "oracle_matches":
         log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
