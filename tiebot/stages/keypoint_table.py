@@ -37,9 +37,8 @@ from tiebot.io.atomic import write_text
 from tiebot.io.recording import RecordingError, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
-from tiebot.render.camera import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
-from tiebot.render.camera import PinholeCamera
+from tiebot.render.camera import PinholeCamera, frame_camera
 from tiebot.render.views import closeups, contact_sheet, write_png
 from tiebot.stages.keypoints import frame_cloud, keypoint_view, recording_camera
 

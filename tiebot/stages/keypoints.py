@@ -32,9 +32,8 @@ from tiebot.io.atomic import write_text
 from tiebot.io.recording import Frame, Recording, RecordingError, RecordingWriter, read_recording
 from tiebot.nets.keypoint_train import save_checkpoint
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
-from tiebot.render.camera import frame_camera
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
-from tiebot.render.camera import PinholeCamera
+from tiebot.render.camera import PinholeCamera, frame_camera
 from tiebot.render.views import KEYPOINT_COLORS, closeups, contact_sheet, write_png
 
 log = logging.getLogger(__name__)
