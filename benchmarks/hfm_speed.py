@@ -29,6 +29,7 @@ from tiebot.config import Config, load
 from tiebot.io.atomic import write_text
 from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hfm import METHODS, FrameInput, cpd_step, estimate, surface_samples
+from tiebot.render.camera import PinholeCamera
 
 
 def save_inputs(case: str, path: Path, frames: int, meshes: Path) -> None:
@@ -50,6 +51,9 @@ def save_inputs(case: str, path: Path, frames: int, meshes: Path) -> None:
         blob[f"points_{t}"], blob[f"colours_{t}"], blob[f"matches_{t}"] = f.points, col, mt.frames[t].matches
         hand = hand_motion(seg.calibration, seg.frames[t - 1], f, cfg.mesh_sequence.hfm.hand)  # as mesh_sequence computes it
         blob[f"hand_start_{t}"], blob[f"hand_end_{t}"], blob[f"hand_cloth_{t}"] = hand.start, hand.end, hand.cloth
+        cam = hand.camera  # frame t-1's view and depth, for HandMotion.hidden (hfm.hidden_margin)
+        blob[f"hand_K_{t}"], blob[f"hand_pose_{t}"], blob[f"hand_depth_{t}"] = cam.K, cam.pose, hand.depth.astype(np.float32)
+        blob[f"hand_size_{t}"] = np.array([cam.width, cam.height, cam.near, cam.far])
         blob[f"keypoints_{t}"] = det.predict(f.points.astype(np.float64), col)[0].poses
     np.savez_compressed(path, **blob)
 
@@ -74,8 +78,15 @@ def main() -> None:
     blob = np.load(args.inputs)
     tpl = load_template("data/templates/tie.ply") if Path("data/templates/tie.ply").is_file() else make_tie(cfg.template.tie)
     idx = sorted(int(k.split("_")[1]) for k in blob.files if k.startswith("points_"))
-    def hand(t):  # inputs saved before the hand term have none
-        return HandMotion(*(blob[f"hand_{k}_{t}"] for k in ("start", "end", "cloth"))) if f"hand_start_{t}" in blob.files else None
+    def hand(t):  # inputs saved before the hand term have none; before hidden_margin, no view
+        if f"hand_start_{t}" not in blob.files:
+            return None
+        motion = HandMotion(*(blob[f"hand_{k}_{t}"] for k in ("start", "end", "cloth")))
+        if f"hand_K_{t}" in blob.files:
+            w, h, near, far = blob[f"hand_size_{t}"]
+            motion.camera = PinholeCamera(blob[f"hand_K_{t}"], int(w), int(h), blob[f"hand_pose_{t}"], float(near), float(far))
+            motion.depth = blob[f"hand_depth_{t}"].astype(np.float64)
+        return motion
 
     frames = [FrameInput(t, blob[f"points_{t}"].astype(np.float64), blob[f"colours_{t}"], blob[f"matches_{t}"], hand(t)) for t in idx]
     kps = {t: blob[f"keypoints_{t}"] for t in idx}
