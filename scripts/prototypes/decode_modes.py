@@ -15,6 +15,16 @@ Measured 2026-12-16 at 88cc561 (2-core CPU, 6 s): position base 0.0495 m, mode 2
 ``chord``: the pipeline's decoding with each keypoint's x (and y) flipped to agree with the chord
 between its neighbours' decoded positions (k-1 to k+1). Measured 2026-12-16: x 32.40 -> 32.00 deg
 (docs/keypoints.md); in the knot the true x disagrees with the true chord in 4 of 20 keypoints.
+
+``geom<r>``: z from the cloud itself (the smallest principal axis of the segmented points
+within ``r`` of the decoded keypoint, signed as the net's z), x the net's made orthogonal to
+it; ``geompca<r>`` also takes x from the largest principal axis (signed as the net's);
+``_truepos``: the same around the true keypoint (the floor of geometry alone). Measured
+2026-12-17 (z / x, deg; base 20.87 / 32.40): geom 1 / 1.5 / 2 / 3 cm 27.8 / 30.3 / 30.1 / 30.4
+and 32.3 / 31.1 / 30.6 / 31.5; geompca x 47-54; at the true position z 20.0-23.4. Per keypoint
+(1.5 cm): 0 and 1, on flat cloth, 4.4 -> 2.1 and 1.4 -> 0.2 deg z, but 2, 3, 4, in the knot,
+18.4 -> 31.0, 31.4 -> 44.1, 48.7 -> 74.3 (the ball takes in other layers and the hand's edge of
+the cloud). Not adopted.
 """
 
 from pathlib import Path
@@ -64,6 +74,26 @@ def chord_sign(poses):
     return out
 
 
+def geometric_axes(poses, cloud, radius, pca_x=False, at=None):
+    """``poses`` (K, 4, 4) with z replaced by the normal of the cloud points (N, 3) within
+    ``radius`` of each keypoint (the smallest principal axis, signed as the net's z) and x by
+    the net's x in the plane normal to it (``pca_x``: the largest principal axis, signed as the
+    net's x). ``at`` (K, 3): take the points around these positions instead (an oracle of the
+    position, to see the floor of the axes alone)."""
+    out, tree = poses.copy(), cKDTree(cloud)
+    centres = poses[:, :3, 3] if at is None else at
+    for k, c in enumerate(centres):
+        idx = tree.query_ball_point(c, radius)
+        if len(idx) < 5:
+            continue
+        q = cloud[idx] - cloud[idx].mean(0)
+        _, _, vt = np.linalg.svd(q, full_matrices=False)
+        z = vt[2] * np.sign(vt[2] @ poses[k, :3, 2] or 1.0)
+        x = poses[k, :3, 0] if not pca_x else vt[0] * np.sign(vt[0] @ poses[k, :3, 0] or 1.0)
+        out[k, :3, :3] = orthonormal_frame(z, x)
+    return out
+
+
 def main() -> None:
     cfg = load("params.yaml")
     ev = cfg.keypoints.eval
@@ -76,6 +106,11 @@ def main() -> None:
         kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode).predict(*frame_cloud(seg, t))
         true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
         variants = {"base": kp.poses, "chord": chord_sign(kp.poses)}
+        cloud = frame_cloud(seg, t)[0]
+        for r in (0.01, 0.015, 0.02, 0.03):
+            variants[f"geom{r}"] = geometric_axes(kp.poses, cloud, r)
+            variants[f"geompca{r}"] = geometric_axes(kp.poses, cloud, r, pca_x=True)
+            variants[f"geom{r}_truepos"] = geometric_axes(kp.poses, cloud, r, at=true[:, :3, 3])
         for r in (0.02, 0.03, 0.05):
             variants[f"mode{r}"] = decode_mode(arr["points"], arr["prob"], arr["normal"], arr["direction"], cfg.keypoints.decode, r)
         for name, poses in variants.items():
@@ -84,7 +119,9 @@ def main() -> None:
         d = np.linalg.norm(kp.poses[:, None, :3, 3] - true[None, :, :3, 3], axis=2)
         print(f"frame {t}: distance (m) of predicted keypoint k (rows) to true keypoint j (columns)\n{d.round(3)}")
     df = pd.DataFrame(rows)
+    pd.set_option("display.width", 200)
     print(df.groupby("variant")[["position", "z", "x"]].mean())
+    print(df[df.variant.isin(["base", "geom0.015", "geom0.015_truepos"])].pivot_table(index="keypoint", columns="variant", values=["z", "x"]).round(1))
 
 
 if __name__ == "__main__":

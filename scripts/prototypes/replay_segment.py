@@ -62,6 +62,21 @@ Variants:
         fold-0 0.0488 -> 0.0703: not adopted.
     perturb: no change to the loop; the start mesh gets Gaussian noise of ``--noise`` m (seed
         ``--noise-seed``), to measure how far a chained run moves from so small a change.
+        ``--perturb`` does the same with any other variant (draws of a variant).
+    kp_seen: a detection is also dropped where frame t's cloud sees no vertex of its region on
+        Y_{t-1}. Measured 2026-12-17 (Ours; stored start, seeds 1 and 2 of ``--perturb``; m):
+        flip-0 0.0093 / 0.0084 / 0.0114 (Ours 0.0110 / 0.0123 / 0.0114, w/o KP 0.0096 / 0.0098 /
+        0.0104), ring_lift-0 0.0139 / 0.0122 / 0.0167 (0.0161 / 0.0170 / 0.0122; w/o KP 0.0134 /
+        0.0167 / 0.0142), fold-0 0.0552 / 0.0905 / 0.0431 (0.0488 / 0.0881 / 0.0702; w/o KP
+        0.0878 / 0.0546 / 0.0546), knot-2 0.0276 (0.0281), knot-0 unchanged. Adopted as
+        ``Switches.gate_unseen`` and removed here.
+    no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
+    oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
+        has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
+        start and seeds 1-3 of ``--perturb``): 0.0795 / 0.0855 / 0.1056 / 0.0803 m against
+        0.0488 / 0.0881 / 0.0702 / 0.0813 without: no. The hand then holds u 0.96-1.0 from frame
+        2, yet the carried tip is 3.5-5 cm behind the truth in frames 2-7 and is lost at 7-9 in
+        some draws.
 """
 
 from __future__ import annotations
@@ -124,6 +139,8 @@ def main() -> None:
     ap.add_argument("--start", type=Path, default=None, help="start from this --save folder, not the stored run")
     ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json)")
     ap.add_argument("--noise", type=float, default=1e-4)
+    ap.add_argument("--perturb", action="store_true", help="perturb the start as variant perturb does, with any variant")
+    ap.add_argument("--tip-u", type=float, default=0.955, help="oracle_tip1: vertices with u at least this are the tip")
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
     ap.add_argument("--hidden-margin", default="params", help="override mesh_sequence.hfm.hand.hidden_margin (m, or 'null')")
@@ -304,8 +321,8 @@ def main() -> None:
         hfm.cloud_controls = cloud_controls
     elif a.variant == "perturb":
         pass  # below, on the start mesh
-    elif a.variant == "oracle_matches":
-        pass  # below, on the frames
+    elif a.variant in ("oracle_matches", "oracle_tip1"):
+        pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
         guard = hfm._guard
 
@@ -320,6 +337,10 @@ def main() -> None:
             return guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
 
         hfm._guard = _guard
+    elif a.variant == "no_gate_unseen":
+        from dataclasses import replace as _replace
+
+        hfm.METHODS[a.method] = _replace(hfm.METHODS[a.method], gate_unseen=False)
     elif a.variant == "kp_blend":
         goals_of = hfm.keypoint_goals
 
@@ -343,7 +364,7 @@ def main() -> None:
         params = params.model_copy(update={"hand": params.hand.model_copy(update={"hidden_margin": margin})})
     if a.start is not None:
         start, held = np.load(a.start / "last.npy"), json.loads((a.start / "held.json").read_text())
-    elif a.variant == "perturb":
+    elif a.variant == "perturb" or a.perturb:  # a chained segment (--start) is not perturbed again
         start = start + np.random.default_rng(a.noise_seed).normal(0.0, a.noise, start.shape)
     detect = None
     if hfm.METHODS[a.method].use_keypoints:
@@ -409,9 +430,14 @@ def main() -> None:
         gt = truth.frames[f.index].mesh_gt[0]
         tip = int(tpl.midline[-1])
         true_tip = transfer(ttpl.uv, ttpl.faces, gt, tpl.uv[[tip]])[0]
+        if a.variant == "oracle_tip1" and f is frames[0]:
+            # in place: estimate() takes this array as Y_{t-1} of the next frame
+            tipv = np.nonzero(tpl.uv[:, 0] >= a.tip_u)[0]
+            r.positions[tipv] = transfer(ttpl.uv, ttpl.faces, gt, tpl.uv[tipv])
         hu = tpl.uv[np.asarray(r.extra["held"], np.int64), 0]
         rows.append({"frame": f.index, "error_m": vertex_error(r.positions, tpl, gt, ttpl), "gauss_ok": same_crossings(r.positions, tpl, gt, ttpl),
                      "guard": r.extra["guard"], "held": len(r.extra["held"]), "intersections": r.intersections,
+                     "chamfer_m": r.chamfer, "mesh_to_cloud_m": r.chamfer_mesh_to_cloud,
                      "tip_error_m": float(np.linalg.norm(r.positions[tip] - true_tip)), "true_tip_x": float(true_tip[0]),
                      "tip_x": float(r.positions[tip, 0]), "held_u": (round(float(hu.min()), 2), round(float(hu.max()), 2)) if len(hu) else None})
     if a.save is not None:

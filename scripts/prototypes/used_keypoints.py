@@ -53,7 +53,7 @@ def main() -> None:
         decoded = det.predict(f.points, f.colours)[0]
         kp = decoded.poses
         true = true_keypoint_poses(ttpl, truth.frames[f.index].mesh_gt[0], tpl.uv[tpl.keypoints])
-        gated = gate_keypoints(prev, tpl, kp, f.matches, params) if METHOD_USES_MATCHES[method] else kp
+        gated = gate_keypoints(prev, tpl, kp, f.matches, params, f.points) if METHOD_USES_MATCHES[method] else kp
         ok = np.isfinite(gated).all(axis=(1, 2)) & (np.linalg.norm(kp[:, :3, 3] - prev[tpl.keypoints], axis=1) <= params.keypoint_max_jump)
         e, e_prior = pose_errors(kp, true), pose_errors(keypoint_poses(prev, tpl.faces, tpl.uv, tpl.keypoints), true)
         all_err.append(e["position"])

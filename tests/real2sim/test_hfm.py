@@ -129,6 +129,30 @@ def test_a_keypoint_on_matched_cloth_is_not_used(world):
     assert moved[True] < 0.003 and moved[False] > 0.015, moved
 
 
+def test_a_keypoint_on_cloth_the_cloud_does_not_see_is_not_used(world):
+    """The cloud of frame t misses everything within 6 cm of keypoint 2 (a hand over it), and
+    the detector puts that keypoint 3 cm off. With ``gate_unseen`` only the other four pull;
+    without it the guess drags the hidden region along."""
+    _, tpl, sim, rest = world
+    poses = keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
+    poses[2, 1, 3] += 0.03
+    kv = tpl.keypoints[2]
+    cloud = cloud_of(tpl, rest)
+    cloud = cloud[np.linalg.norm(cloud - rest[kv], axis=1) > 0.06]
+    far = np.nonzero(np.linalg.norm(rest - rest[kv], axis=1) > 0.3)[0][:5]  # a few matches, far from keypoint 2
+    frame = FrameInput(1, cloud, np.zeros((len(cloud), 3)), np.c_[np.zeros((len(far), 4)), rest[far], rest[far]])
+    params = HFMParams(settle_steps=40)
+    detect = lambda p, c: poses  # noqa: E731
+    moved = {}
+    for unseen in (True, False):
+        sw = replace(METHODS["ours"], gate_unseen=unseen, keep_topology=False, use_cloud=False, use_hand=False)
+        r = list(estimate(sim, tpl, [frame], rest, sw, params, detect=detect))[0]
+        moved[unseen] = float(np.linalg.norm(r.positions[kv] - rest[kv]))
+        used = 5 - sum(np.isin(tpl.grasp_region(int(k), params.keypoint_radius), far).any() for k in tpl.keypoints)
+        assert r.keypoints_used == (used - 1 if unseen else used), (unseen, r.keypoints_used)
+    assert moved[True] < 0.005 and moved[False] > 0.015, moved
+
+
 def swung_tip(tpl, rest, angle=0.5, start=0.85):
     """The tie with its last part (u > ``start``) turned rigidly about the vertical axis through
     the midline at ``start``: a tip carried sideways, every length kept."""

@@ -27,7 +27,10 @@ For frame t, from the estimate Y_{t-1}:
   ``gate_keypoints`` (not in the paper) a keypoint is used only where no match takes a vertex
   of its region: matches are the finer, more accurate level, and a detection pulling against
   them is most often a misdetection (measured: flip-0 0.0243 -> 0.0134 m, knot 0.0532 ->
-  0.0477 m);
+  0.0477 m). With ``gate_unseen`` (not in the paper) it is also used only where frame t's
+  cloud sees a vertex of its region on Y_{t-1}: the detector guesses where the cloth is
+  hidden, and 22 of the 26 hidden-region detections Table 2's runs used were farther from the
+  truth than Y_{t-1}'s own keypoint (docs/real2sim.md);
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
@@ -71,6 +74,7 @@ class Switches:
     use_cloud: bool = True  # pull the mesh toward cloud points it does not explain (see cloud_controls)
     use_hand: bool = True  # move the cloth the hand holds out of view with the hand (see hand_grasp)
     gate_keypoints: bool = True  # estimate drops a detection whose region a match takes (hfm_step itself never gates)
+    gate_unseen: bool = True  # with gate_keypoints, also one whose region frame t's cloud does not see
     keep_topology: bool = True  # redo a fit with keypoints or cloud controls that adds self-intersections (see _guard)
 
 
@@ -228,17 +232,22 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
 
 
 def gate_keypoints(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, matches: np.ndarray | None,
-                   params: HFMParams) -> np.ndarray:
+                   params: HFMParams, cloud: np.ndarray | None = None) -> np.ndarray:
     """The detected keypoint ``poses`` (K, 4, 4), NaN where a match takes a vertex of the
     keypoint's region on ``mesh`` (Y_{t-1}): matches first, keypoints only where none holds the
-    cloth. Done once per frame on the detections, so the fit and the topology guard see the same
-    keypoints."""
+    cloth. With ``cloud`` (N, 3), frame t's points, also NaN where no vertex of the region lies
+    within ``hand.seen_distance`` of the cloud: a detection of cloth the camera does not see is
+    the net's guess, and the hand term or the simulator carries hidden cloth better. Done once
+    per frame on the detections, so the fit and the topology guard see the same keypoints."""
     taken = matched_vertices(mesh, matches, params)[0]
+    seen = None
+    if cloud is not None:
+        seen = cKDTree(cloud).query(mesh)[0] <= params.hand.seen_distance if len(cloud) else np.zeros(len(mesh), bool)
     out = np.array(poses, np.float64, copy=True)
-    if len(taken):
-        for k, kv in enumerate(tpl.keypoints):
-            if np.isin(tpl.grasp_region(int(kv), params.keypoint_radius), taken).any():
-                out[k] = np.nan
+    for k, kv in enumerate(tpl.keypoints):
+        region = tpl.grasp_region(int(kv), params.keypoint_radius)
+        if np.isin(region, taken).any() or (seen is not None and not seen[region].any()):
+            out[k] = np.nan
     return out
 
 
@@ -444,7 +453,7 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
-                kp = gate_keypoints(prev, tpl, kp, f.matches, params)
+                kp = gate_keypoints(prev, tpl, kp, f.matches, params, cloud if switches.gate_unseen else None)
             y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples, hand=hand)
             if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
                 y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples, hand)
