@@ -1,21 +1,25 @@
 #!/bin/bash
-# Packs what the `device` image lacks for benchmarks/hfm_speed.py into three parts of 53 MB, so
-# each `run` call (64 MiB with the working tree) carries one: .gpu/q1, .gpu/q2, .gpu/q3
-# (.gpu/ is git-excluded). Wheels: warp-lang 1.19, newton 1.8, pydantic(+core, annotated_types,
-# typing_*), pyyaml, plyfile, tqdm, future, pybind11, pycpd; the fpsample sdist (no cp312 wheel:
-# built there with g++); the benchmark's inputs (hfm_speed.py --save-inputs).
-#   bash scripts/device/bundle.sh WHEEL_DIR INPUTS.npz
+# Packs what the `device` image lacks for the GPU benchmarks into two parts of <= 52 MB, so each
+# `run` call (64 MiB with the ~11 MB working tree) carries one: .gpu/r1, .gpu/r2 (.gpu/ is
+# git-excluded). Wheels: warp-lang 1.19 (unpacked, without warp-clang.so, the CPU JIT, which Warp
+# loads only if present: CUDA runs do not need it, and the wheel shrinks from 149 to ~100 MB of xz),
+# newton 1.8, pydantic(+core, annotated_types, typing_*), pyyaml, plyfile, tqdm, future, pybind11,
+# pycpd, pygeodesic; the fpsample sdist (no cp312 wheel: built there with g++); the inputs of
+# benchmarks/hfm_speed.py (--save-inputs) and of benchmarks/keypoint_retrain.py (--save).
+#   bash scripts/device/bundle.sh WHEEL_DIR HFM_INPUTS.npz KP_CLOUDS.npz
 # Then, within 30 s of each other (a machine stays warm 30 s):
-#   run carry [.gpu/q1]: mkdir -p /tmp/w && cp .gpu/q1/part.aa /tmp/w/
-#   run carry [.gpu/q2]: cp .gpu/q2/part.ab /tmp/w/
-#   run carry [.gpu/q3]: bash .gpu/q3/install_and_time.sh
+#   run carry [.gpu/r1]: mkdir -p /tmp/w && cp .gpu/r1/part.aa /tmp/w/
+#   run carry [.gpu/r2]: bash .gpu/r2/install_and_time.sh
 set -e
-WHEELS=$1; INPUTS=$2
-rm -rf .gpu/bundle .gpu/q1 .gpu/q2 .gpu/q3 && mkdir -p .gpu/bundle/files .gpu/q1 .gpu/q2 .gpu/q3
-cp "$WHEELS"/*.whl "$WHEELS"/fpsample-*.tar.gz .gpu/bundle/files/
-cp "$INPUTS" .gpu/bundle/files/inputs.npz
-(cd .gpu/bundle && tar cf bundle.tar files && split -b 53M bundle.tar part.)
-mv .gpu/bundle/part.aa .gpu/q1/ && mv .gpu/bundle/part.ab .gpu/q2/ && mv .gpu/bundle/part.ac .gpu/q3/
-cp scripts/device/install_and_time.sh scripts/device/stub_run.py .gpu/q3/
+WHEELS=$1; INPUTS=$2; CLOUDS=$3
+rm -rf .gpu/bundle .gpu/r1 .gpu/r2 && mkdir -p .gpu/bundle/files .gpu/r1 .gpu/r2
+(cd .gpu/bundle/files && unzip -q "$WHEELS"/warp_lang-*.whl && rm -rf warp/bin/warp-clang.so warp/examples)
+for w in "$WHEELS"/*.whl; do case $(basename "$w") in warp_lang-*) ;; *) cp "$w" .gpu/bundle/files/ ;; esac; done
+cp "$WHEELS"/fpsample-*.tar.gz .gpu/bundle/files/
+cp "$INPUTS" .gpu/bundle/files/flip.npz
+cp "$CLOUDS" .gpu/bundle/files/kpclouds.npz
+(cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 52000000 bundle.txz part.)
+mv .gpu/bundle/part.aa .gpu/r1/ && mv .gpu/bundle/part.ab .gpu/r2/
+cp scripts/device/install_and_time.sh scripts/device/stub_run.py .gpu/r2/
 rm -rf .gpu/bundle
-du -sh .gpu/q1 .gpu/q2 .gpu/q3
+du -sh .gpu/r1 .gpu/r2

@@ -1,12 +1,14 @@
 #!/bin/bash
-# Device call 3 of 3 (scripts/device/bundle.sh): join the bundle, install its wheels into /tmp/site,
-# build fpsample, time the simulator and HFM on CUDA (graphs against kernel by kernel) and HFM on the host CPU
-# (the first run compiles the kernels: minutes).
+# Device call 2 of 2 (scripts/device/bundle.sh): join the xz bundle, install it into /tmp/site,
+# build fpsample, then time one keypoint retrain (training on the saved clouds; simulation on
+# CUDA) and HFM on CUDA (the first run compiles the kernels: minutes). Logs and tables go to $OUT.
 set -e
 REPO=$PWD
-cp .gpu/q3/part.ac /tmp/w/
-cd /tmp/w && cat part.aa part.ab part.ac > bundle.tar && tar xf bundle.tar && cd files
-python3 -m pip install -q --no-deps --target /tmp/site *.whl 2>&1 | tail -3
+export PYTHONUNBUFFERED=1
+cp .gpu/r2/part.ab /tmp/w/
+cd /tmp/w && cat part.aa part.ab | xz -d | tar xf - && cd files
+mkdir -p /tmp/site && cp -r warp warp_lang-*.dist-info /tmp/site/
+python3 -m pip install -q --no-deps --no-index --no-compile --target /tmp/site *.whl 2>&1 | tail -3
 tar xzf fpsample-1.0.2.tar.gz && cd fpsample-1.0.2
 EXT=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
 mkdir -p /tmp/site/fpsample && cp src/fpsample/__init__.py /tmp/site/fpsample/
@@ -14,10 +16,11 @@ g++ -O3 -std=c++17 -shared -fPIC -DVERSION_INFO=1.0.2 $(PYTHONPATH=/tmp/site pyt
 cd $REPO
 F=/tmp/w/files
 export PYTHONPATH=/tmp/site:$PWD
-python3 -c "import fpsample, warp, newton, pycpd; print('imports ok', warp.__version__, newton.__version__)"
 nvidia-smi -L
+python3 -c "import warp as wp, newton, fpsample; wp.init(); print('cuda devices', wp.get_cuda_device_count(), newton.__version__)"
 set +e
-# Graph capture against kernel by kernel, each in one run (tiebot/cloth/sim.py, sim.graph_capture).
-timeout 200 python3 $REPO/.gpu/q3/stub_run.py benchmarks/sim_graph.py --device cuda --settle 60 --out $OUT/sim_graph_cuda.md 2>&1 | grep -v "^Module\|it/s" | tail -10
-timeout 200 python3 $REPO/.gpu/q3/stub_run.py benchmarks/hfm_speed.py --inputs $F/inputs.npz --device cuda --kernel-by-kernel --out $OUT/hfm_cuda.md 2>&1 | grep -v "^Module\|it/s" | tail -12
-timeout 150 python3 $REPO/.gpu/q3/stub_run.py benchmarks/hfm_speed.py --inputs $F/inputs.npz --device cpu --out $OUT/hfm_cpu_host.md 2>&1 | grep -v "^Module\|it/s" | tail -10
+S=.gpu/r2/stub_run.py
+timeout 200 python3 $S benchmarks/keypoint_retrain.py --device cuda --clouds $F/kpclouds.npz --out $OUT/keypoint_retrain_cuda.md > $OUT/kp.log 2>&1; echo "kp rc $?"
+grep -v "it/s" $OUT/kp.log | tail -12
+timeout 200 python3 $S benchmarks/hfm_speed.py --inputs $F/flip.npz --device cuda --out $OUT/hfm_cuda.md > $OUT/hfm.log 2>&1; echo "hfm rc $?"
+grep -v "it/s" $OUT/hfm.log | tail -14
