@@ -20,8 +20,6 @@ import numpy as np
 
 
 def main() -> None:
-    from scipy.spatial import cKDTree
-
     from tiebot.cloth.keypoint_frames import keypoint_poses
     from tiebot.cloth.template import load_template
     from tiebot.config import load
@@ -30,7 +28,7 @@ def main() -> None:
     from tiebot.io.recording import read_recording
     from tiebot.nets.keypoint_train import load_checkpoint
     from tiebot.perception.keypoints import KeypointDetector
-    from tiebot.real2sim.hfm import gate_keypoints
+    from tiebot.real2sim.hfm import gate_keypoints, seen_vertices
     from tiebot.stages.mesh_sequence import _inputs, _load_mesh, hfm_params
 
     key, method = sys.argv[1], (sys.argv[2] if len(sys.argv) > 2 else "ours")
@@ -58,7 +56,7 @@ def main() -> None:
         e, e_prior = pose_errors(kp, true), pose_errors(keypoint_poses(prev, tpl.faces, tpl.uv, tpl.keypoints), true)
         all_err.append(e["position"])
         counts.append(int(ok.sum()))
-        near_cloud = cKDTree(f.points).query(prev)[0] <= 0.01  # Y_(t-1)'s vertices that X_t sees
+        near_cloud = seen_vertices(prev, f.points, params.hand.seen_distance)  # Y_(t-1)'s vertices that X_t sees (as the gate)
         for k in np.nonzero(ok)[0]:
             region = tpl.grasp_region(int(tpl.keypoints[k]), params.keypoint_radius)
             used_err.append((f.index, k, e["position"][k], e["z"][k], e["x"][k], decoded.scores[k], near_cloud[region].mean()))

@@ -143,12 +143,12 @@ def test_a_keypoint_on_cloth_the_cloud_does_not_see_is_not_used(world):
     frame = FrameInput(1, cloud, np.zeros((len(cloud), 3)), np.c_[np.zeros((len(far), 4)), rest[far], rest[far]])
     params = HFMParams(settle_steps=40)
     detect = lambda p, c: poses  # noqa: E731
+    used = 5 - sum(np.isin(tpl.grasp_region(int(k), params.keypoint_radius), far).any() for k in tpl.keypoints)  # the match gate's
     moved = {}
     for unseen in (True, False):
         sw = replace(METHODS["ours"], gate_unseen=unseen, keep_topology=False, use_cloud=False, use_hand=False)
         r = list(estimate(sim, tpl, [frame], rest, sw, params, detect=detect))[0]
         moved[unseen] = float(np.linalg.norm(r.positions[kv] - rest[kv]))
-        used = 5 - sum(np.isin(tpl.grasp_region(int(k), params.keypoint_radius), far).any() for k in tpl.keypoints)
         assert r.keypoints_used == (used - 1 if unseen else used), (unseen, r.keypoints_used)
     assert moved[True] < 0.005 and moved[False] > 0.015, moved
 

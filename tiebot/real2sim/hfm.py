@@ -192,6 +192,14 @@ def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, sampl
     return verts, targets[first]
 
 
+def seen_vertices(mesh: np.ndarray, cloud: np.ndarray, distance: float) -> np.ndarray:
+    """(V,) whether each vertex of ``mesh`` (V, 3) has a point of ``cloud`` (N, 3) within
+    ``distance`` m: what of the mesh the camera sees (none, for an empty cloud)."""
+    if not len(cloud):
+        return np.zeros(len(mesh), bool)
+    return cKDTree(cloud).query(mesh)[0] <= distance
+
+
 def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
     """The vertices the hand holds after frame t-1, and their targets (H, 3) for frame t.
 
@@ -214,7 +222,7 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     held = np.asarray(held, np.int64)
     if not motion.seen:
         return np.zeros(0, np.int64), np.zeros((0, 3))
-    unseen = cKDTree(motion.cloth).query(mesh)[0] > params.seen_distance if len(motion.cloth) else np.ones(len(mesh), bool)
+    unseen = ~seen_vertices(mesh, motion.cloth, params.seen_distance)
     if params.hidden_margin is not None:
         # A vertex under the hand or a lifted layer is not seen, though the cloud may pass near
         # it: an estimate lagging below the carried part has its vertices on the layer under it.
@@ -240,9 +248,7 @@ def gate_keypoints(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, matc
     the net's guess, and the hand term or the simulator carries hidden cloth better. Done once
     per frame on the detections, so the fit and the topology guard see the same keypoints."""
     taken = matched_vertices(mesh, matches, params)[0]
-    seen = None
-    if cloud is not None:
-        seen = cKDTree(cloud).query(mesh)[0] <= params.hand.seen_distance if len(cloud) else np.zeros(len(mesh), bool)
+    seen = None if cloud is None else seen_vertices(mesh, cloud, params.hand.seen_distance)
     out = np.array(poses, np.float64, copy=True)
     for k, kv in enumerate(tpl.keypoints):
         region = tpl.grasp_region(int(kv), params.keypoint_radius)
