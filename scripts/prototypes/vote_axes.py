@@ -1,0 +1,73 @@
+"""PROTOTYPE (not used by the pipeline): the keypoint axes from a *vote* head against the
+per-point axes, decoded from the same checkpoints and test clouds as Table 3.
+
+The per-point heads (the paper's) predict each point's own normal and midline direction, and
+decoding averages them over the keypoint's top points; where the cloth turns under those points
+(a knot) the average is off even when every prediction is right (docs/keypoints.md, "What
+limits it"). The vote head (``keypoints.net.votes``) makes every point predict the z and x axes
+*of keypoint k* (5 x 6 channels; L1, weighted by the point's label probability for k), and
+``decode.axes: vote`` averages those votes over the same top points. Both heads sit on one
+trunk, so one training gives both decodings: positions are identical, only the axes differ.
+
+The code is not in tiebot/ (it would change the keypoint stages' DVC dependencies): apply
+``scripts/prototypes/vote_head.patch`` to a copy and run the stages there, e.g.
+
+    mkdir -p /tmp/kvote && cp -r tiebot tests params.yaml /tmp/kvote/ && (cd /tmp/kvote && patch -p1 < $OLDPWD/scripts/prototypes/vote_head.patch)
+    # in /tmp/kvote/params.yaml: keypoints.net.votes: true, keypoints.decode.axes: vote
+    PYTHONPATH=/tmp/kvote .venv/bin/tiebot keypoints --params /tmp/kvote/params.yaml --templates data/templates \
+        --input data/segment --truth data/demo --models /tmp/kv/models --out /tmp/kv/keypoints --reports /tmp/kv/reports
+    PYTHONPATH=/tmp/kvote .venv/bin/tiebot keypoint_table --params /tmp/kvote/params.yaml --templates data/templates \
+        --input data/segment --truth data/demo --models /tmp/kv/models --reports /tmp/kv/reports
+    PYTHONPATH=/tmp/kvote .venv/bin/python scripts/prototypes/vote_axes.py --params /tmp/kvote/params.yaml --models /tmp/kv/models
+
+(run from the repository root; a script's own folder comes first on sys.path, so PYTHONPATH
+wins over the editable install, while ``python -c`` would import ./tiebot). Measured results:
+docs/keypoints.md, "Axes by votes".
+"""
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from tiebot.cloth.template import load_template
+from tiebot.config import load
+from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
+from tiebot.eval.truth import demo_template
+from tiebot.io.recording import read_recording
+from tiebot.nets.keypoint_train import load_checkpoint
+from tiebot.perception.keypoints import KeypointDetector
+from tiebot.stages.keypoint_table import test_frames, visible_keypoints
+from tiebot.stages.keypoints import frame_cloud
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--params", default="params.yaml")
+ap.add_argument("--models", type=Path, default=Path("models/keypoints"))
+a = ap.parse_args()
+cfg = load(a.params)
+ev = cfg.keypoints.eval
+tpl = load_template(Path("data/templates/tie.ply"))
+truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
+ttpl = demo_template(cfg, truth)
+rows = []
+for t in test_frames(len(truth), ev.frames):
+    cloud = frame_cloud(seg, t)
+    true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
+    seen = visible_keypoints(cloud[0], true)
+    for method, path in (("Iterative", a.models / "table3" / f"iterative_{t:04d}.pt"), ("RS", a.models / "table3" / "rs.pt"), ("Initial", a.models / "initial.pt")):
+        if not path.is_file():
+            print(f"skipping {method} at frame {t}: no {path}")
+            continue
+        net, _, _ = load_checkpoint(path)
+        for axes, power in (("vote", 16.0), ("vote", 1.0), ("top", 16.0)):
+            dec = cfg.keypoints.decode.model_copy(update={"axes": axes, "axis_power": power})
+            kp, _ = KeypointDetector(net, cfg.keypoints.net, dec, seed=cfg.seed).predict(*cloud)
+            e = pose_errors(kp.poses, true)
+            rows += [dict(method=method, decode=f"{axes}{power:g}", frame=t, keypoint=k, visible=bool(seen[k]), **{m: float(x[k]) for m, x in e.items()}) for k in range(len(true))]
+df = pd.DataFrame(rows)
+pd.set_option("display.width", 200)
+print(df.groupby(["method", "decode"])[["position", "z", "x"]].mean().round(4))
+print("in view only")
+print(df[df.visible].groupby(["method", "decode"])[["position", "z", "x"]].mean().round(4))
+print(df[df.method == "Iterative"].pivot_table(index=["frame", "keypoint"], columns="decode", values=["z", "x"]).round(1))
+df.to_csv(a.models / "vote_axes.csv", index=False)
