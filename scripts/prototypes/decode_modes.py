@@ -94,19 +94,24 @@ def geometric_axes(poses, cloud, radius, pca_x=False, at=None):
     return out
 
 
-def main() -> None:
-    cfg = load("params.yaml")
+def table3_test_set(cfg):
+    """Table 3's test frames as keypoint_table scores them: (frame, (points, colours), true
+    keypoint poses (5, 4, 4)) for each of ``keypoints.eval.frames`` frames of its case."""
     ev = cfg.keypoints.eval
     tpl = load_template(Path("data/templates/tie.ply"))
     truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
     ttpl = demo_template(cfg, truth)
-    rows = []
     for t in test_frames(len(truth), ev.frames):
+        yield t, frame_cloud(seg, t), true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
+
+
+def main() -> None:
+    cfg = load("params.yaml")
+    rows = []
+    for t, (cloud, colours), true in table3_test_set(cfg):
         net, _, _ = load_checkpoint(Path(f"models/keypoints/table3/iterative_{t:04d}.pt"))
-        kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode).predict(*frame_cloud(seg, t))
-        true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
+        kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode).predict(cloud, colours)
         variants = {"base": kp.poses, "chord": chord_sign(kp.poses)}
-        cloud = frame_cloud(seg, t)[0]
         for r in (0.01, 0.015, 0.02, 0.03):
             variants[f"geom{r}"] = geometric_axes(kp.poses, cloud, r)
             variants[f"geompca{r}"] = geometric_axes(kp.poses, cloud, r, pca_x=True)

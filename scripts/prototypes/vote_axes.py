@@ -27,41 +27,34 @@ docs/keypoints.md, "Axes by votes".
 import argparse
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from tiebot.cloth.template import load_template
+from decode_modes import table3_test_set  # this folder is first on sys.path when run as a script
 from tiebot.config import load
-from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
-from tiebot.eval.truth import demo_template
-from tiebot.io.recording import read_recording
+from tiebot.eval.keypoints import pose_errors
 from tiebot.nets.keypoint_train import load_checkpoint
-from tiebot.perception.keypoints import KeypointDetector
-from tiebot.stages.keypoint_table import test_frames, visible_keypoints
-from tiebot.stages.keypoints import frame_cloud
+from tiebot.perception.keypoints import KeypointDetector, decode
+from tiebot.stages.keypoint_table import visible_keypoints
+
+DECODES = (("vote", 16.0), ("vote", 1.0), ("top", 16.0))
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--params", default="params.yaml")
 ap.add_argument("--models", type=Path, default=Path("models/keypoints"))
 a = ap.parse_args()
 cfg = load(a.params)
-ev = cfg.keypoints.eval
-tpl = load_template(Path("data/templates/tie.ply"))
-truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
-ttpl = demo_template(cfg, truth)
 rows = []
-for t in test_frames(len(truth), ev.frames):
-    cloud = frame_cloud(seg, t)
-    true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
+for t, cloud, true in table3_test_set(cfg):
     seen = visible_keypoints(cloud[0], true)
     for method, path in (("Iterative", a.models / "table3" / f"iterative_{t:04d}.pt"), ("RS", a.models / "table3" / "rs.pt"), ("Initial", a.models / "initial.pt")):
         if not path.is_file():
             print(f"skipping {method} at frame {t}: no {path}")
             continue
         net, _, _ = load_checkpoint(path)
-        for axes, power in (("vote", 16.0), ("vote", 1.0), ("top", 16.0)):
+        _, out = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed).predict(*cloud)  # one forward pass
+        for axes, power in DECODES:
             dec = cfg.keypoints.decode.model_copy(update={"axes": axes, "axis_power": power})
-            kp, _ = KeypointDetector(net, cfg.keypoints.net, dec, seed=cfg.seed).predict(*cloud)
+            kp = decode(out["points"], out["prob"], out["normal"], out["direction"], dec, (out["vote_z"], out["vote_x"]))
             e = pose_errors(kp.poses, true)
             rows += [dict(method=method, decode=f"{axes}{power:g}", frame=t, keypoint=k, visible=bool(seen[k]), **{m: float(x[k]) for m, x in e.items()}) for k in range(len(true))]
 df = pd.DataFrame(rows)
