@@ -131,6 +131,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     sa: [[256, 0.05, 16, [32, 32, 64]], [64, 0.15, 16, [64, 64, 128]], [16, 0.4, 16, [128, 128, 256]], [0, 0.0, 0, [256, 256]]]
     fp: [[256, 256], [256, 128], [128, 128], [128, 64]]
     head: 64
+    votes: true         # also every point's vote for each keypoint's z and x axes (decode axes: vote; docs/keypoints.md, "Axes by votes")
   data:                 # shapes simulated near a mesh (tiebot/real2sim/keypoint_data.py)
     shapes: 16
     views: 3
@@ -167,7 +168,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     colour_jitter: 0.2
   decode:
     top_share: 0.05
-    axes: top           # top: axes from the top share weighted by p**axis_power; ball: every point within axis_radius (the 3 cm ball: Table 3 z / x 22.9 / 27.9 deg, top p**16: 19.6 / 22.7, same checkpoints)
+    axes: vote          # vote: the top share's votes for the keypoint's own axes (paired, same checkpoints, Table 3 Iterative z / x: seed 0 24.6 / 31.8 -> 18.9 / 15.6 deg, seed 1 24.4 / 34.1 -> 13.3 / 12.9); top: the top share's own axes, weighted by p**axis_power; ball: every point within axis_radius (the 3 cm ball: Table 3 z / x 22.9 / 27.9 deg, top p**16: 19.6 / 22.7, same checkpoints)
     axis_power: 16
     axis_radius: 0.03
   eval:

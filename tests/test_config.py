@@ -58,3 +58,9 @@ def test_default_camera_is_the_demo_camera():
     # Config() without params.yaml gets the camera the demo uses (800 x 600, 75 x 59 degrees).
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     assert resolve({}).camera == resolve(raw).camera
+
+
+def test_vote_axes_without_the_vote_head_fail_at_load():
+    with pytest.raises(ConfigError, match=r"keypoints\.decode\.axes 'vote' needs keypoints\.net\.votes"):
+        resolve({"keypoints": {"net": {"votes": False}, "decode": {"axes": "vote"}}})
+    assert resolve({"keypoints": {"net": {"votes": True}, "decode": {"axes": "vote"}}}).keypoints.net.votes

@@ -232,6 +232,7 @@ class KeypointNetParams(_Strict):
         ((256, 256), (256, 128), (128, 128), (128, 64)), description="feature propagation MLPs, coarse to fine"
     )
     head: int = Field(64, ge=8)
+    votes: bool = Field(False, description="also a head where each point votes for every keypoint's axes (decode axes: vote)")
 
     @model_validator(mode="after")
     def _check(self) -> KeypointNetParams:
@@ -288,7 +289,7 @@ class KeypointDecodeParams(_Strict):
     """Inference decoding (paper appendix): top share per keypoint, weighted mean, neighbour axes."""
 
     top_share: float = Field(0.05, gt=0, le=1)
-    axes: Literal["top", "ball"] = Field(
+    axes: Literal["top", "ball", "vote"] = Field(
         "top", description="top: the axes average the top share's predictions, weighted by p**axis_power; "
                            "ball: they average every prediction within axis_radius of the keypoint")
     axis_power: float = Field(16.0, ge=0, description="exponent of the probabilities weighting the axes (axes: top)")
@@ -312,6 +313,12 @@ class KeypointsConfig(_Strict):
     train: KeypointTrainParams = KeypointTrainParams()
     decode: KeypointDecodeParams = KeypointDecodeParams()
     eval: KeypointEvalParams = KeypointEvalParams()
+
+    @model_validator(mode="after")
+    def _check(self) -> KeypointsConfig:
+        if self.decode.axes == "vote" and not self.net.votes:
+            raise ValueError("keypoints.decode.axes 'vote' needs keypoints.net.votes: true (the vote head)")
+        return self
 
 
 class HandConfig(_Strict):

@@ -21,12 +21,15 @@ def _clouds(n=6, points=128, seed=0):
     prob = np.exp(-((pts[..., :1] - centres) ** 2) / (2 * 0.037**2))
     z = np.broadcast_to([0.0, 0.0, -1.0], pts.shape).copy()
     x = np.broadcast_to([1.0, 0.0, 0.0], pts.shape).copy()
-    return CloudSet(pts.astype(np.float32), np.full(pts.shape, 0.6, np.float32), prob.astype(np.float32), z, x, np.zeros((n, 5, 4, 4)))
+    poses = np.tile(np.eye(4), (n, 5, 1, 1))
+    poses[..., :3, 2] = [0.0, 0.0, -1.0]  # z down, x along +x: the strips' keypoint frames
+    poses[..., :3, 1] = [0.0, -1.0, 0.0]
+    return CloudSet(pts.astype(np.float32), np.full(pts.shape, 0.6, np.float32), prob.astype(np.float32), z, x, poses)
 
 
-def _fit(steps, seed=0):
+def _fit(steps, seed=0, net_params=NET):
     torch.manual_seed(seed)
-    net = KeypointNet(net_config(NET))
+    net = KeypointNet(net_config(net_params))
     hist = train(net, _clouds(), KeypointTrainParams(batch=4, lr=3e-3, rotate=0.1), steps, seed, torch.device("cpu"), "test")
     return net, hist
 
@@ -37,6 +40,11 @@ def test_training_lowers_the_loss_and_repeats_bit_for_bit():
     assert np.mean([h["total"] for h in ha[-5:]]) < 0.7 * np.mean([h["total"] for h in ha[:5]])
     for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items()):
         assert ka == kb and torch.equal(va, vb), ka
+
+
+def test_the_vote_head_learns_the_keypoint_frames():
+    _, hist = _fit(25, net_params=NET.model_copy(update={"votes": True}))
+    assert np.mean([h["vote"] for h in hist[-5:]]) < 0.7 * np.mean([h["vote"] for h in hist[:5]])
 
 
 def test_checkpoint_round_trip_and_clear_errors(tmp_path):

@@ -29,6 +29,17 @@ def test_network_shapes_on_a_small_cloud():
     torch.testing.assert_close(out.direction.norm(dim=-1), torch.ones(2, 100))
     with pytest.raises(ValueError, match="input features"):
         net(xyz, None)
+    assert out.vote_z is None and out.vote_x is None  # no vote head unless asked for
+
+
+def test_vote_head_gives_unit_axes_per_point_and_keypoint():
+    torch.manual_seed(0)
+    cfg = NetConfig(in_features=3, sa=(SALayer(32, 0.1, 8, (16, 16)), SALayer(0, 0.0, 0, (32,))), fp=((32,), (16,)), head=16, votes=True)
+    with torch.no_grad():
+        out = KeypointNet(cfg).eval()(torch.rand(2, 100, 3) * 0.5, torch.rand(2, 100, 3))
+    assert out.vote_z.shape == (2, 100, 5, 3) and out.vote_x.shape == (2, 100, 5, 3)
+    torch.testing.assert_close(out.vote_z.norm(dim=-1), torch.ones(2, 100, 5))
+    torch.testing.assert_close(out.vote_x.norm(dim=-1), torch.ones(2, 100, 5))
 
 
 def test_default_network_from_params_runs_forward_and_backward():

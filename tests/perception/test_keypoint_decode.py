@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tiebot.config import KeypointDecodeParams
-from tiebot.perception.keypoints import decode
+from tiebot.perception.keypoints import KeypointError, decode
 
 
 def _strip():
@@ -62,3 +62,26 @@ def test_top_axes_ignore_another_layer_that_the_ball_reaches():
     z_err = lambda kp: np.degrees(np.arccos(np.clip(-kp.poses[0, 2, 2], -1, 1)))  # noqa: E731
     assert z_err(top) < 1.0
     assert z_err(ball) > 20.0
+
+
+def test_vote_axes_give_the_keypoint_frame_where_the_surface_turns_under_its_points():
+    """The cloth bends at the keypoint (a knot): per-point normals turn by up to 60° on one side
+    of it, so averaging them tilts z; each point's vote for the keypoint's own axes does not."""
+    pts = _strip()
+    target = np.array([0.7, 0.0, 0.0])
+    d = np.linalg.norm(pts - target, axis=1)
+    prob = np.tile(np.exp(-d**2 / (2 * 0.02**2))[:, None], (1, 5))
+    t = np.radians(60) * np.clip((pts[:, 0] - 0.7) / 0.03, 0, 1)  # bends about y beyond the keypoint
+    normal = np.c_[np.sin(t), np.zeros(len(pts)), -np.cos(t)]
+    direction = np.c_[np.cos(t), np.zeros(len(pts)), np.sin(t)]
+    vote_z = np.tile([0.0, 0.0, -1.0], (len(pts), 5, 1))
+    vote_x = np.tile([1.0, 0.0, 0.0], (len(pts), 5, 1))
+    params = KeypointDecodeParams(top_share=0.02, axis_power=1.0)
+    z_err = lambda kp: np.degrees(np.arccos(np.clip(-kp.poses[0, 2, 2], -1, 1)))  # noqa: E731
+    own = decode(pts, prob, normal, direction, params)
+    voted = decode(pts, prob, normal, direction, params.model_copy(update={"axes": "vote"}), (vote_z, vote_x))
+    assert z_err(own) > 5.0
+    assert z_err(voted) < 1e-6
+    np.testing.assert_allclose(voted.poses[:, :3, 3], own.poses[:, :3, 3])  # positions do not depend on the axes
+    with pytest.raises(KeypointError, match="votes"):
+        decode(pts, prob, normal, direction, params.model_copy(update={"axes": "vote"}))

@@ -27,6 +27,7 @@ def net_config(params: KeypointNetParams) -> NetConfig:
         sa=tuple(SALayer(n, r, k, tuple(m)) for n, r, k, m in params.sa),
         fp=tuple(tuple(m) for m in params.fp),
         head=params.head,
+        votes=params.votes,
     )
 
 
@@ -62,6 +63,8 @@ class Batch:
     prob: torch.Tensor
     z: torch.Tensor
     x: torch.Tensor
+    kz: torch.Tensor  # (B, 5, 3) each keypoint's z axis
+    kx: torch.Tensor
 
 
 def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng: np.random.Generator,
@@ -70,14 +73,16 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
     pts = clouds.points[idx].astype(np.float64)
     pts = pts - centre(pts)[:, None, :]
     z, x, col = clouds.z[idx].astype(np.float64), clouds.x[idx].astype(np.float64), clouds.colours[idx]
+    kz, kx = clouds.poses[idx, :, :3, 2].astype(np.float64), clouds.poses[idx, :, :3, 0].astype(np.float64)
     if params is not None:
         R = _rotations(rng, len(idx), params.rotate, params.tilt)
         pts = np.einsum("bij,bnj->bni", R, pts) * rng.uniform(*params.scale, (len(idx), 1, 1))
         pts += rng.normal(0.0, params.noise, pts.shape)
         z, x = np.einsum("bij,bnj->bni", R, z), np.einsum("bij,bnj->bni", R, x)
+        kz, kx = np.einsum("bij,bnj->bni", R, kz), np.einsum("bij,bnj->bni", R, kx)
         col = np.clip(col * rng.uniform(1 - params.colour_jitter, 1 + params.colour_jitter, (len(idx), 1, 1)), 0, 1)
     t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
-    return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x))
+    return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx))
 
 
 def losses(net: KeypointNet, b: Batch, direction_weight: float) -> dict[str, torch.Tensor]:
@@ -86,7 +91,17 @@ def losses(net: KeypointNet, b: Batch, direction_weight: float) -> dict[str, tor
     prob = ((out.prob - b.prob) ** 2).sum(-1).mean()
     z = (out.normal - b.z).abs().sum(-1).mean()
     x = (out.direction - b.x).abs().sum(-1).mean()
-    return {"total": prob + direction_weight * (z + x), "prob": prob, "z": z, "x": x}
+    total = prob + direction_weight * (z + x)
+    terms = {"prob": prob, "z": z, "x": x}
+    if out.vote_z is not None:
+        # Votes count where the point is near the keypoint (its label probability), so each
+        # keypoint's vote loss has the weight of one per-point direction loss.
+        w = b.prob[..., None]  # (B, N, 5, 1)
+        err = (out.vote_z - b.kz[:, None]).abs().sum(-1, keepdim=True) + (out.vote_x - b.kx[:, None]).abs().sum(-1, keepdim=True)
+        vote = (w * err).sum() / w.sum().clamp_min(1e-6)
+        total = total + direction_weight * vote
+        terms["vote"] = vote
+    return {"total": total, **terms}
 
 
 def train(net: KeypointNet, clouds, params: KeypointTrainParams, steps: int, seed: int, device: torch.device,

@@ -54,6 +54,9 @@ class NetConfig:
         sa: set-abstraction levels, coarse last.
         fp: MLP widths of the feature-propagation levels, coarse first (one per SA level).
         head: width of the shared head layer.
+        votes: also a per-point, per-keypoint axes head (``vote_z``, ``vote_x``): each point
+            predicts the z and x axes *of keypoint k* (not of itself), so points around a
+            keypoint vote for one frame instead of averaging axes that turn under them.
     """
 
     in_features: int = 3
@@ -67,6 +70,7 @@ class NetConfig:
     )
     fp: tuple[tuple[int, ...], ...] = ((256, 256), (256, 128), (128, 128), (128, 64))
     head: int = 64
+    votes: bool = False
 
     def __post_init__(self) -> None:
         if len(self.fp) != len(self.sa):
@@ -194,6 +198,8 @@ class KeypointOutput:
     prob: torch.Tensor
     normal: torch.Tensor
     direction: torch.Tensor
+    vote_z: torch.Tensor | None = None  # (B, N, 5, 3) unit: keypoint k's z axis as point n sees it
+    vote_x: torch.Tensor | None = None
 
 
 class KeypointNet(nn.Module):
@@ -221,6 +227,7 @@ class KeypointNet(nn.Module):
         self.prob = nn.Conv1d(cfg.head, NUM_KEYPOINTS, 1)
         self.normal = nn.Conv1d(cfg.head, 3, 1)
         self.direction = nn.Conv1d(cfg.head, 3, 1)
+        self.votes = nn.Conv1d(cfg.head, NUM_KEYPOINTS * 6, 1) if cfg.votes else None
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None = None) -> KeypointOutput:
         if (feats is None) != (self.cfg.in_features == 0) or (feats is not None and feats.shape[-1] != self.cfg.in_features):
@@ -234,8 +241,14 @@ class KeypointNet(nn.Module):
             fine_xyz, fine_feats = levels[-2 - i]
             x = fp(fine_xyz, levels[-1 - i][0], fine_feats, x)
         h = self.shared(x.transpose(1, 2))
+        vz = vx = None
+        if self.votes is not None:
+            v = self.votes(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 2, 3)
+            v = F.normalize(v, dim=-1)
+            vz, vx = v[..., 0, :], v[..., 1, :]
         return KeypointOutput(
             prob=torch.sigmoid(self.prob(h)).transpose(1, 2),
             normal=F.normalize(self.normal(h), dim=1).transpose(1, 2),
             direction=F.normalize(self.direction(h), dim=1).transpose(1, 2),
+            vote_z=vz, vote_x=vx,
         )

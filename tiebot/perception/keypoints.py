@@ -37,16 +37,20 @@ class Keypoints:
 
 
 def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: np.ndarray,
-           params: KeypointDecodeParams) -> Keypoints:
+           params: KeypointDecodeParams, votes: tuple[np.ndarray, np.ndarray] | None = None) -> Keypoints:
     """Keypoint poses from per-point predictions.
 
     Args:
         points: (N, 3) positions, m.
         prob: (N, K) keypoint probabilities.
         normal, direction: (N, 3) predicted z and x axes.
+        votes: (N, K, 3) twice, each point's prediction of keypoint k's z and x axes (the
+            vote head); needed by ``axes: vote``.
     """
     n, k = prob.shape
     top = max(1, int(round(params.top_share * n)))
+    if params.axes == "vote" and votes is None:
+        raise KeypointError("decode axes 'vote' needs a detector trained with keypoints.net.votes")
     tree = cKDTree(points) if params.axes == "ball" else None
     poses = np.tile(np.eye(4), (k, 1, 1))
     scores = np.zeros(k)
@@ -55,12 +59,12 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         w = prob[idx, j].astype(np.float64)
         w = w / w.sum() if w.sum() > 0 else np.full(top, 1.0 / top)
         p = w @ points[idx]
-        if params.axes == "top":
+        if params.axes in ("top", "vote"):
             # The top points are the ones geodesically near the keypoint; a ball around p also
             # takes points of other layers of a knot (docs/keypoints.md, "What limits it").
             a = prob[idx, j].astype(np.float64) ** params.axis_power
             a = a / a.sum() if a.sum() > 0 else np.full(top, 1.0 / top)
-            z, x = a @ normal[idx], a @ direction[idx]
+            z, x = (a @ votes[0][idx, j], a @ votes[1][idx, j]) if params.axes == "vote" else (a @ normal[idx], a @ direction[idx])
         else:
             near = tree.query_ball_point(p, params.axis_radius)
             near = np.asarray(near if len(near) else idx, dtype=np.int64)
@@ -124,5 +128,9 @@ class KeypointDetector:
         feats = torch.as_tensor(np.asarray(colours)[idx][None], dtype=torch.float32, device=self.device) if self.net_params.colour else None
         out = self.net(xyz, feats)
         arr = {k: getattr(out, k)[0].cpu().numpy().astype(np.float64) for k in ("prob", "normal", "direction")}
-        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params)
+        votes = None
+        if out.vote_z is not None:
+            arr["vote_z"], arr["vote_x"] = (getattr(out, k)[0].cpu().numpy().astype(np.float64) for k in ("vote_z", "vote_x"))
+            votes = (arr["vote_z"], arr["vote_x"])
+        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes)
         return kp, {"points": pts, **arr}
