@@ -1,28 +1,26 @@
-"""PROTOTYPE (not used by the pipeline): the keypoint axes from a *vote* head against the
+"""PROTOTYPE (not used by the pipeline): the keypoint axes from the *vote* head against the
 per-point axes, decoded from the same checkpoints and test clouds as Table 3.
 
 The per-point heads (the paper's) predict each point's own normal and midline direction, and
 decoding averages them over the keypoint's top points; where the cloth turns under those points
 (a knot) the average is off even when every prediction is right (docs/keypoints.md, "What
-limits it"). The vote head (``keypoints.net.votes``) makes every point predict the z and x axes
-*of keypoint k* (5 x 6 channels; L1, weighted by the point's label probability for k), and
-``decode.axes: vote`` averages those votes over the same top points. Both heads sit on one
-trunk, so one training gives both decodings: positions are identical, only the axes differ.
+limits it"). The vote head (``keypoints.net.votes``, the default since afedc38) makes every
+point predict the z and x axes *of keypoint k* (5 x 6 channels; L1, weighted by the point's
+label probability for k), and ``decode.axes: vote`` averages those votes over the same top
+points. Both heads sit on one trunk, so one training gives both decodings: positions are
+identical, only the axes differ. This script decodes Table 3's checkpoints all three ways
+(votes p^16, votes p^1, per-point p^16), e.g. after ``dvc repro keypoint_table``:
 
-The code is not in tiebot/ (it would change the keypoint stages' DVC dependencies): apply
-``scripts/prototypes/vote_head.patch`` to a copy and run the stages there, e.g.
+    .venv/bin/python scripts/prototypes/vote_axes.py --models models/keypoints
 
-    mkdir -p /tmp/kvote && cp -r tiebot tests params.yaml /tmp/kvote/ && (cd /tmp/kvote && patch -p1 < $OLDPWD/scripts/prototypes/vote_head.patch)
-    # in /tmp/kvote/params.yaml: keypoints.net.votes: true, keypoints.decode.axes: vote
-    PYTHONPATH=/tmp/kvote .venv/bin/tiebot keypoints --params /tmp/kvote/params.yaml --templates data/templates \
-        --input data/segment --truth data/demo --models /tmp/kv/models --out /tmp/kv/keypoints --reports /tmp/kv/reports
-    PYTHONPATH=/tmp/kvote .venv/bin/tiebot keypoint_table --params /tmp/kvote/params.yaml --templates data/templates \
-        --input data/segment --truth data/demo --models /tmp/kv/models --reports /tmp/kv/reports
-    PYTHONPATH=/tmp/kvote .venv/bin/python scripts/prototypes/vote_axes.py --params /tmp/kvote/params.yaml --models /tmp/kv/models
+or for another retrain seed, in a params copy with ``seed: 1`` and models folder holding a copy
+of ``initial.pt`` (the decoding is paired, so a seed is a second draw of the comparison):
 
-(run from the repository root; a script's own folder comes first on sys.path, so PYTHONPATH
-wins over the editable install, while ``python -c`` would import ./tiebot). Measured results:
-docs/keypoints.md, "Axes by votes".
+    .venv/bin/tiebot keypoint_table --params /tmp/p1.yaml --templates data/templates \
+        --input data/segment --truth data/demo --models /tmp/kv1/models --reports /tmp/kv1/reports
+    .venv/bin/python scripts/prototypes/vote_axes.py --params /tmp/p1.yaml --models /tmp/kv1/models
+
+Measured results: docs/keypoints.md, "Axes by votes".
 """
 import argparse
 from pathlib import Path
