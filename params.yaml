@@ -1,7 +1,7 @@
 # tiebot parameters. Validated at load (tiebot/config.py): unknown keys and bad values fail.
 # Units: metres, seconds, radians. Switch size with `profile` (see docs/params.md):
 #   dvc exp run -S profile=paper
-profile: cpu            # cpu (default, 2 cores, minutes) | paper (paper-size, GPU when present)
+profile: cpu            # cpu (default, 2 cores: about 1.5 h from scratch, README) | paper (paper-size, GPU when present)
 seed: 0
 device: cpu             # cpu | cuda
 
