@@ -161,6 +161,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     retrain_steps: 150
     warmup: 0.05
     direction_weight: 0.1
+    positive_weight: 10.0 # L2 weighted 1 + 10 x label: plain L2 left the narrow tip at p <= 0.02 on front-up views (Table 3 frame 78: 0.266 -> 0.006 m; docs/keypoints.md)
     noise: 0.002
     scale: [0.9, 1.1]
     rotate: 0.3         # rad about the vertical: shapes near the estimate keep its pose

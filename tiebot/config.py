@@ -278,6 +278,8 @@ class KeypointTrainParams(_Strict):
     retrain_steps: int = Field(150, ge=1, description="optimiser steps of a warm-started retrain")
     warmup: float = Field(0.05, ge=0, lt=1, description="share of steps with a linear warm-up")
     direction_weight: float = Field(0.1, ge=0, description="weight of each L1 direction loss")
+    positive_weight: float = Field(10.0, ge=0, description="probability L2 weighted 1 + this x label: the few points "
+                                   "near a keypoint keep their gradient where the sigmoid saturated (0: the paper's plain L2)")
     noise: float = Field(0.002, ge=0, description="augmentation: Gaussian point noise, m")
     scale: tuple[float, float] = Field((0.9, 1.1), description="augmentation: uniform random scale")
     rotate: float = Field(0.3, ge=0, description="augmentation: largest turn about the vertical, rad")

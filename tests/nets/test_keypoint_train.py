@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from tiebot.config import KeypointNetParams, KeypointTrainParams
-from tiebot.nets.keypoint_train import load_checkpoint, net_config, save_checkpoint, train
+from tiebot.nets.keypoint_train import load_checkpoint, net_config, probability_loss, save_checkpoint, train
 from tiebot.nets.pointnet2 import KeypointNet
 from tiebot.real2sim.keypoint_data import CloudSet
 
@@ -35,8 +35,10 @@ def _fit(steps, seed=0, net_params=NET):
 
 
 def test_training_lowers_the_loss_and_repeats_bit_for_bit():
-    a, ha = _fit(25)
-    b, hb = _fit(25)
+    # 40 steps: the positive-weighted L2 falls more slowly on these strips (25 steps: 1.94 ->
+    # 1.42, 40 steps: -> 1.16); 25 were enough for the plain loss.
+    a, ha = _fit(40)
+    b, hb = _fit(40)
     assert np.mean([h["total"] for h in ha[-5:]]) < 0.7 * np.mean([h["total"] for h in ha[:5]])
     for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items()):
         assert ka == kb and torch.equal(va, vb), ka
@@ -45,6 +47,24 @@ def test_training_lowers_the_loss_and_repeats_bit_for_bit():
 def test_the_vote_head_learns_the_keypoint_frames():
     _, hist = _fit(25, net_params=NET.model_copy(update={"votes": True}))
     assert np.mean([h["vote"] for h in hist[-5:]]) < 0.7 * np.mean([h["vote"] for h in hist[:5]])
+
+
+def test_the_positive_weight_restores_the_gradient_on_a_missed_keypoint():
+    # One point on a keypoint (label 1) whose sigmoid saturated at p = 0.02, one off it.
+    logits = torch.tensor([[[-3.9], [-3.9]]], requires_grad=True)
+    label = torch.tensor([[[1.0], [0.0]]])
+    grads = []
+    for w in (0.0, 10.0):
+        logits.grad = None
+        loss = probability_loss(torch.sigmoid(logits), label, w)
+        p = torch.sigmoid(logits.detach())
+        torch.testing.assert_close(loss, ((1 + w * label) * (p - label) ** 2).sum(-1).mean())
+        loss.backward()
+        grads.append(logits.grad.clone())
+    # 11x on the keypoint's point, unchanged off it: the plain gradient there is only ~0.02.
+    torch.testing.assert_close(grads[1][0, 0], 11 * grads[0][0, 0])
+    torch.testing.assert_close(grads[1][0, 1], grads[0][0, 1])
+    assert abs(grads[0][0, 0].item()) < 0.02
 
 
 def test_checkpoint_round_trip_and_clear_errors(tmp_path):

@@ -85,10 +85,26 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
     return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx))
 
 
-def losses(net: KeypointNet, b: Batch, direction_weight: float) -> dict[str, torch.Tensor]:
-    """L2 (summed over the 5 channels, mean over points) and the two L1 direction losses."""
+def probability_loss(pred: torch.Tensor, label: torch.Tensor, positive_weight: float = 0.0) -> torch.Tensor:
+    """L2 between probabilities (B, N, 5), summed over the channels and averaged over points,
+    each point weighted by ``1 + positive_weight * label``.
+
+    Why the weight: a keypoint's labels are near 1 on a few points only (the narrow tip's
+    sigma-ball holds ~2 % of a cloud), and where the sigmoid has saturated near 0 on them the
+    plain L2 gradient, 2 (p - y) p (1 - p), all but vanishes. Measured (Table 3 frame 78, the
+    same clouds and warm start): the plain loss left the narrow tip at p <= 0.02 on every
+    front-up view, *training* clouds included (0.266 m off); weight 10 found it (0.006 m).
+    """
+    err = (pred - label) ** 2
+    if positive_weight:
+        err = err * (1.0 + positive_weight * label)
+    return err.sum(-1).mean()
+
+
+def losses(net: KeypointNet, b: Batch, direction_weight: float, positive_weight: float = 0.0) -> dict[str, torch.Tensor]:
+    """Probability L2 (:func:`probability_loss`) and the two L1 direction losses."""
     out = net(b.xyz, b.feats)
-    prob = ((out.prob - b.prob) ** 2).sum(-1).mean()
+    prob = probability_loss(out.prob, b.prob, positive_weight)
     z = (out.normal - b.z).abs().sum(-1).mean()
     x = (out.direction - b.x).abs().sum(-1).mean()
     total = prob + direction_weight * (z + x)
@@ -128,7 +144,7 @@ def train(net: KeypointNet, clouds, params: KeypointTrainParams, steps: int, see
     bar = tqdm(range(steps), desc=desc, leave=False)
     for k in bar:
         idx = rng.choice(len(clouds), min(params.batch, len(clouds)), replace=len(clouds) < params.batch)
-        loss = losses(net, make_batch(clouds, idx, params, rng, colour, device), params.direction_weight)
+        loss = losses(net, make_batch(clouds, idx, params, rng, colour, device), params.direction_weight, params.positive_weight)
         opt.zero_grad()
         loss["total"].backward()
         opt.step()
