@@ -46,12 +46,24 @@ def main() -> None:
     det = KeypointDetector(net, npar, cfg.keypoints.decode, seed=cfg.seed)
     start = case_dir / "align" / "initial.ply" if spec.index == 0 else case_dir / spec.prev / method / "last.ply"
     used_err, prior_err, all_err, counts = [], [], [], []
+    reasons, per_keypoint = {}, {}
     for f in frames:
         prev = _load_mesh(start if f.index == span.start else case_dir / key / method / f"frame_{f.index - 1:04d}.ply", tpl)
         decoded = det.predict(f.points, f.colours)[0]
         kp = decoded.poses
         true = true_keypoint_poses(ttpl, truth.frames[f.index].mesh_gt[0], tpl.uv[tpl.keypoints])
         gated = gate_keypoints(prev, tpl, kp, f.matches, params, f.points) if METHOD_USES_MATCHES[method] else kp
+        if METHOD_USES_MATCHES[method]:  # which gate took each detection (the first that applies)
+            taken = np.isfinite(gate_keypoints(prev, tpl, kp, f.matches, params)).all(axis=(1, 2))
+            seen_all = np.isfinite(gate_keypoints(prev, tpl, kp, None, params, f.points)).all(axis=(1, 2))
+        else:
+            taken = seen_all = np.ones(len(kp), bool)
+        jump_ok = np.linalg.norm(kp[:, :3, 3] - prev[tpl.keypoints], axis=1) <= params.keypoint_max_jump
+        for k in range(len(kp)):
+            why = "match" if not taken[k] else "unseen" if not seen_all[k] else "jump" if not jump_ok[k] else "used"
+            reasons[why] = reasons.get(why, 0) + 1
+            per_keypoint.setdefault(k, {}).setdefault(why, 0)
+            per_keypoint[k][why] += 1
         ok = np.isfinite(gated).all(axis=(1, 2)) & (np.linalg.norm(kp[:, :3, 3] - prev[tpl.keypoints], axis=1) <= params.keypoint_max_jump)
         e, e_prior = pose_errors(kp, true), pose_errors(keypoint_poses(prev, tpl.faces, tpl.uv, tpl.keypoints), true)
         all_err.append(e["position"])
@@ -64,6 +76,8 @@ def main() -> None:
     u, p = np.array(used_err).reshape(-1, 7), np.array(prior_err).reshape(-1, 3)
     print(f"RESULT {key} {method}: {len(frames)} frames, detections used {len(u)} of {5 * len(frames)} "
           f"(per frame {counts}); all detections' position error mean {np.concatenate(all_err).mean():.4f} m")
+    print(f"RESULT gates (first that drops each detection; the topology guard may drop used ones later): {reasons}; "
+          f"per keypoint {per_keypoint}")
     if len(u):
         better = (u[:, 2] < p[:, 0]).mean()
         print(f"RESULT used detections: position mean {u[:, 2].mean():.4f} / median {np.median(u[:, 2]):.4f} m, "
