@@ -34,7 +34,7 @@ def main():
     from tiebot.nets.keypoint_train import load_checkpoint, train
     from tiebot.perception.hand import hand_motion
     from tiebot.perception.keypoints import KeypointDetector
-    from tiebot.real2sim.keypoint_data import ShapeMaker, render_clouds, CloudSet
+    from tiebot.real2sim.keypoint_data import ShapeMaker, render_clouds
     import tiebot.render.rgbd as rgbd
     from tiebot.stages.keypoints import recording_camera
     T = int(sys.argv[1]); share = float(sys.argv[2])

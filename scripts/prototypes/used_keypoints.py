@@ -52,8 +52,7 @@ def main() -> None:
         decoded = det.predict(f.points, f.colours)[0]
         kp = decoded.poses
         true = true_keypoint_poses(ttpl, truth.frames[f.index].mesh_gt[0], tpl.uv[tpl.keypoints])
-        gated = gate_keypoints(prev, tpl, kp, f.matches, params, f.points) if METHOD_USES_MATCHES[method] else kp
-        if METHOD_USES_MATCHES[method]:  # which gate took each detection (the first that applies)
+        if METHOD_USES_MATCHES[method]:  # each gate alone, to tell which took each detection (the first that applies)
             taken = np.isfinite(gate_keypoints(prev, tpl, kp, f.matches, params)).all(axis=(1, 2))
             seen_all = np.isfinite(gate_keypoints(prev, tpl, kp, None, params, f.points)).all(axis=(1, 2))
         else:
@@ -64,7 +63,7 @@ def main() -> None:
             reasons[why] = reasons.get(why, 0) + 1
             per_keypoint.setdefault(k, {}).setdefault(why, 0)
             per_keypoint[k][why] += 1
-        ok = np.isfinite(gated).all(axis=(1, 2)) & (np.linalg.norm(kp[:, :3, 3] - prev[tpl.keypoints], axis=1) <= params.keypoint_max_jump)
+        ok = taken & seen_all & jump_ok  # gate_keypoints with both gates is NaN where either one is
         e, e_prior = pose_errors(kp, true), pose_errors(keypoint_poses(prev, tpl.faces, tpl.uv, tpl.keypoints), true)
         all_err.append(e["position"])
         counts.append(int(ok.sum()))
