@@ -77,6 +77,19 @@ Variants:
         0.0488 / 0.0881 / 0.0702 / 0.0813 without: no. The hand then holds u 0.96-1.0 from frame
         2, yet the carried tip is 3.5-5 cm behind the truth in frames 2-7 and is lost at 7-9 in
         some draws.
+    kp_agree: where a match takes a keypoint's region, the detection is kept whole if it lies
+        within ``--agree`` m of where the region's matches take the key vertex (their median
+        displacement); else dropped, as the pipeline's gate does. Measured 2026-12-17 (Ours,
+        knot-2, stored start, m): stored 0.0224; --agree 0.01 0.0272, 0.03 0.0353, 1.0 (no match
+        gate at all) 0.0305 (Gauss 43 % against 100 %).
+    kp_frame: where a match takes a keypoint's region, the detection's frame is kept and its
+        position replaced by where the matches take the key vertex. Measured 2026-12-17 (Ours,
+        stored starts, m): knot-2 0.0224 -> 0.0266, flip-0 0.0096 -> 0.0100, ring_lift-0 0.0158 ->
+        0.0146. Neither adopted: the match gate stays (docs/real2sim.md).
+    model_flow: the matches come from the estimate, not frame t-1: Y_{t-1} rendered with the
+        colours earlier fits saw (model_flow.py), flow from that render to frame t
+        (``--model-mode fill``: frame-to-frame matches for the vertices the model's miss;
+        ``only``). Results in model_flow.py's docstring: not adopted.
 """
 
 from __future__ import annotations
@@ -146,6 +159,9 @@ def main() -> None:
     ap.add_argument("--hidden-margin", default="params", help="override mesh_sequence.hfm.hand.hidden_margin (m, or 'null')")
     ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
+    ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
+    ap.add_argument("--model-mode", default="fill", help="model_flow: fill (the model's matches, frame-to-frame ones elsewhere) or only")
+    ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
     fs = {"frame": None, "drops": [], "side_pulls": []}  # free_space: the frame being fitted, and what it dropped
@@ -321,7 +337,7 @@ def main() -> None:
         hfm.cloud_controls = cloud_controls
     elif a.variant == "perturb":
         pass  # below, on the start mesh
-    elif a.variant in ("oracle_matches", "oracle_tip1"):
+    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow"):
         pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
         guard = hfm._guard
@@ -352,6 +368,36 @@ def main() -> None:
             return regions, centres, goals
 
         hfm.keypoint_goals = keypoint_goals
+    elif a.variant in ("kp_agree", "kp_frame"):
+
+        def gate_keypoints(mesh, tpl, poses, matches, params, cloud=None):
+            """The pipeline's gate, except where a match takes the region: kp_agree keeps the
+            detection whole if its position lies within ``--agree`` of where the region's matches
+            take the key vertex; kp_frame keeps its frame and puts its position there."""
+            taken, disp = hfm.matched_vertices(mesh, matches, params)
+            seen = None if cloud is None else hfm.seen_vertices(mesh, cloud, params.hand.seen_distance)
+            out = np.array(poses, np.float64, copy=True)
+            log_row = []
+            for k, kv in enumerate(tpl.keypoints):
+                region = tpl.grasp_region(int(kv), params.keypoint_radius)
+                if seen is not None and not seen[region].any():
+                    out[k] = np.nan
+                    continue
+                hit = np.isin(taken, region)
+                if not hit.any() or not np.isfinite(out[k]).all():
+                    continue
+                at = mesh[kv] + np.median(disp[hit], axis=0)  # where the matches take the key vertex
+                off = float(np.linalg.norm(out[k, :3, 3] - at))
+                if a.variant == "kp_agree":
+                    if off > a.agree:
+                        out[k] = np.nan
+                else:
+                    out[k, :3, 3] = at
+                log_row.append((k, round(off, 3), bool(np.isfinite(out[k]).all())))
+            fs["drops"].append((fs["frame"].index, log_row))
+            return out
+
+        hfm.gate_keypoints = gate_keypoints
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
@@ -417,14 +463,46 @@ def main() -> None:
 
         frames = [oracle(f) for f in frames]
 
+    atlas = None
+    if a.variant == "model_flow":
+        import sys
+        from dataclasses import replace as _replace_frame
+
+        sys.path.insert(0, str(Path(__file__).parent))
+        from model_flow import Atlas, merge, model_matches
+
+        from tiebot.perception.flow import TwoWayFlow
+        from tiebot.stages.mesh_sequence import _load_mesh
+
+        def paint(index, positions):
+            rec = seg.frames[index]
+            return atlas.paint(frame_camera(seg.calibration, rec), positions, np.asarray(rec.color), np.asarray(rec.mask, bool))
+
+        atlas = Atlas(tpl.faces, tpl.uv)
+        paint(0, _load_mesh(Path("data/mesh") / spec.case / "align" / "initial.ply", tpl))
+        if a.atlas_grow:  # the cells earlier segments saw, from the stored run's fits
+            for i in range(1, frames[0].index):
+                stored = next((Path("data/mesh") / spec.case).glob(f"*/{a.method}/frame_{i:04d}.ply"))
+                paint(i, _load_mesh(stored, tpl))
+        mflow = TwoWayFlow()
+        log(f"model_flow: atlas {atlas.size}, known {100 * atlas.filled(1):.0f} % / {100 * atlas.filled(-1):.0f} % (sides +/-)")
+
     def tracked(frames):
         for f in frames:
+            if atlas is not None:
+                rec = seg.frames[f.index]
+                m = model_matches(atlas, frame_camera(seg.calibration, rec), fs["prev"], np.asarray(rec.color),
+                                  np.asarray(rec.depth, np.float64), np.asarray(rec.mask, bool), mflow)
+                rows = m if a.model_mode == "only" else merge(m, f.matches, fs["prev"], params.match_radius)
+                fs["drops"].append((f.index, len(m), 0 if f.matches is None else len(f.matches), len(rows)))
+                f = _replace_frame(f, matches=rows)
             fs["frame"] = f
             yield f
 
     sim = ClothSim(tpl, cfg.tie_material, cfg.sim, device=cfg.device)
     samples = hfm.surface_samples(tpl, 4000, seed=cfg.seed)
     rows = []
+    fs["prev"] = start
     for f, r in zip(frames, hfm.estimate(sim, tpl, tracked(frames), start, hfm.METHODS[a.method], params, detect=detect,
                                           samples=samples, held=held)):
         gt = truth.frames[f.index].mesh_gt[0]
@@ -434,6 +512,9 @@ def main() -> None:
             # in place: estimate() takes this array as Y_{t-1} of the next frame
             tipv = np.nonzero(tpl.uv[:, 0] >= a.tip_u)[0]
             r.positions[tipv] = transfer(ttpl.uv, ttpl.faces, gt, tpl.uv[tipv])
+        fs["prev"] = r.positions
+        if atlas is not None and a.atlas_grow:
+            paint(f.index, r.positions)
         hu = tpl.uv[np.asarray(r.extra["held"], np.int64), 0]
         rows.append({"frame": f.index, "error_m": vertex_error(r.positions, tpl, gt, ttpl), "gauss_ok": same_crossings(r.positions, tpl, gt, ttpl),
                      "guard": r.extra["guard"], "held": len(r.extra["held"]), "intersections": r.intersections,
@@ -458,8 +539,12 @@ def main() -> None:
         (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
     if a.variant == "guard_log":
         log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
+    if a.variant == "model_flow":
+        log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
     if a.variant == "oracle_matches":
         log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")
+    if a.variant in ("kp_agree", "kp_frame"):
+        log(f"RESULT {a.variant} matched regions (frame, [(keypoint, detection to match-implied m, used)]): {fs['drops']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
         log(f"RESULT {a.variant} drops (frame, [(keypoint, share seen through)]): {fs['drops']}")
 
