@@ -205,7 +205,9 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
       hold_radius: 0.03   # an unseen vertex this near the hand is held, until the cloud sees it again
       seen_distance: 0.01
       hidden_margin: 0.02 # m: the depth of t-1 this far in front of a vertex hides it (fold-0, Ours: 0.0896 -> 0.0488 m; docs/real2sim.md)
-      motion_radius: 0.06 # a held vertex moves by the median motion of the hand points this near it
+      motion: hand        # hand: the held vertices nearest a hand all move by its mean motion; local: each by the median of the hand points within motion_radius (3 draws, Ours, m: ring_lift-0 0.0155 -> 0.0111, fold-0 0.0796 -> 0.0717, knot-2 0.0235 -> 0.0263; docs/real2sim.md)
+      hand_gap: 0.05      # m: hand points this near each other are one hand (single linkage)
+      motion_radius: 0.06 # motion local: a held vertex moves by the median motion of the hand points this near it
   cpd: {alpha: 2.0, beta: 0.1, iterations: 50, points: 1500}
   align: {side: auto, scale: false, settle_steps: 300}
   real: ../shared/data/tiebot-web/tie1   # real tie1: alignment on frame 185, w/o-FM fit frame to frame (null: skip)

@@ -336,7 +336,9 @@ class HandConfig(_Strict):
     hold_radius: float = Field(0.03, gt=0, description="a vertex unseen and this near a hand point is held by the hand")
     seen_distance: float = Field(0.01, gt=0, description="a vertex within this of the cloud is seen (and let go)")
     hidden_margin: float | None = Field(0.02, gt=0, description="a vertex behind the depth of t-1 by more than this is hidden (under the hand or a lifted layer) and unseen, whatever the cloud; null: only the cloud decides")
-    motion_radius: float = Field(0.06, gt=0, description="a held vertex moves by the median motion of the hand points within this")
+    motion_radius: float = Field(0.06, gt=0, description="motion 'local': a held vertex moves by the median motion of the hand points within this")
+    motion: Literal["hand", "local"] = Field("hand", description="hand: the held vertices nearest one hand all move by that hand's mean motion; local: each by the median motion of the hand points within motion_radius (pins neighbours apart: held edges stretched up to 6.8x on ring_lift)")
+    hand_gap: float = Field(0.05, gt=0, description="motion 'hand': hand points within this of each other are one hand (single linkage)")
 
 
 class HFMConfig(_Strict):

@@ -160,6 +160,10 @@ def main() -> None:
     ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
     ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
+    ap.add_argument("--max-turn", type=float, default=0.5, help="hand_rigid: rad; a larger turn of a hand between frames is taken as none")
+    ap.add_argument("--near-only", action="store_true", help="hand_rigid: fit each hand's motion to its points within motion_radius of a held vertex")
+    ap.add_argument("--knn", type=int, default=10, help="hand_knn: hand points a far held vertex follows")
+    ap.add_argument("--relax-steps", type=int, default=10, help="relax: simulator steps after every pin is let go")
     ap.add_argument("--model-mode", default="fill", help="model_flow: fill (the model's matches, frame-to-frame ones elsewhere) or only")
     ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
@@ -398,6 +402,100 @@ def main() -> None:
             return out
 
         hfm.gate_keypoints = gate_keypoints
+    elif a.variant == "relax":
+        step = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            y = step(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+            sim.step(a.relax_steps)  # every pin released: single-vertex spikes pulled out by a control retract
+            return (np.array(sim.positions[0], np.float64), *y[1:])
+
+        hfm.hfm_step = hfm_step
+    elif a.variant == "hand_rigid":
+        from scipy.cluster.hierarchy import fclusterdata
+        from scipy.spatial import cKDTree
+        from scipy.spatial.transform import Rotation as _R
+
+        grasp = hfm.hand_grasp
+
+        def hand_grasp(mesh, motion, held, params):
+            """The pipeline's held set; each hand (hand points clustered, 5 cm single linkage)
+            moves the held vertices nearest it by one rigid motion (Kabsch of its points from
+            t-1 to t), not each vertex by its own median."""
+            held, targets = grasp(mesh, motion, held, params)
+            if not len(held):
+                return held, targets
+            p0, p1 = np.asarray(motion.start, np.float64), np.asarray(motion.end, np.float64)
+            lab = fclusterdata(p0, 0.05, criterion="distance", method="single") if len(p0) > 1 else np.ones(len(p0), int)
+            owner = lab[cKDTree(p0).query(mesh[held])[1]]
+            near = np.ones(len(p0), bool)
+            if a.near_only:  # the hand points near what it holds (the fingers), not the arm
+                near = cKDTree(mesh[held]).query(p0)[0] < params.motion_radius
+            out = targets.copy()
+            for c in np.unique(owner):
+                pts = (lab == c) & near
+                if not pts.any():
+                    pts = lab == c
+                c0, c1 = p0[pts].mean(axis=0), p1[pts].mean(axis=0)
+                if pts.sum() >= 3:
+                    rot, _ = _R.align_vectors(p1[pts] - c1, p0[pts] - c0)
+                    if rot.magnitude() > a.max_turn:  # a turn this large between frames is flow noise
+                        rot = _R.identity()
+                else:
+                    rot = _R.identity()
+                sel = owner == c
+                out[sel] = rot.apply(mesh[held][sel] - c0) + c1
+            fs["drops"].append((fs["frame"].index, len(np.unique(owner)), int(len(held))))
+            return held, out
+
+        hfm.hand_grasp = hand_grasp
+    elif a.variant == "hand_knn":
+        from scipy.spatial import cKDTree
+
+        grasp = hfm.hand_grasp
+
+        def hand_grasp(mesh, motion, held, params):
+            """The pipeline's held set and motion, except that a held vertex with no hand point
+            within ``motion_radius`` takes the median motion of its ``--knn`` nearest hand
+            points, not of the whole hand (arm included)."""
+            held, targets = grasp(mesh, motion, held, params)
+            if not len(held):
+                return held, targets
+            p0 = np.asarray(motion.start, np.float64)
+            step = np.asarray(motion.end, np.float64) - p0
+            tree = cKDTree(p0)
+            d, _ = tree.query(mesh[held])
+            far = d > params.motion_radius
+            if far.any():
+                _, idx = tree.query(mesh[held][far], k=min(a.knn, len(p0)))
+                idx = idx.reshape(far.sum(), -1)
+                targets = targets.copy()
+                targets[far] = mesh[held][far] + np.median(step[idx], axis=1)
+            fs["drops"].append((fs["frame"].index, int(far.sum()), int(len(held))))
+            return held, targets
+
+        hfm.hand_grasp = hand_grasp
+    elif a.variant == "strain_log":
+        step = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            y = step(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+            e = np.unique(np.sort(np.concatenate([tpl.faces[:, [0, 1]], tpl.faces[:, [1, 2]], tpl.faces[:, [2, 0]]]), axis=1), axis=0)
+            rest = np.linalg.norm(tpl.vertices[e[:, 0]] - tpl.vertices[e[:, 1]], axis=1)
+            strain = np.linalg.norm(y[0][e[:, 0]] - y[0][e[:, 1]], axis=1) / rest
+            held = set(np.asarray(hand[0] if hand is not None else [], np.int64).tolist())
+            mv, _ = hfm.match_controls(previous, matches, params) if matches is not None else (np.zeros(0, np.int64), None)
+            kinds = []
+            for k in np.argsort(strain)[::-1][:5]:
+                tags = []
+                for v in e[k]:
+                    t = "hand" if v in held else "cloud" if v in set(y[3].tolist()) else "match" if v in set(mv.tolist()) else "free"
+                    tags.append(t)
+                kinds.append((round(float(strain[k]), 2), "/".join(tags), round(float(tpl.uv[e[k, 0], 0]), 2)))
+            fs["drops"].append((fs["frame"].index, round(float(np.percentile(strain, 99)), 2), kinds))
+            return y
+
+        hfm.hfm_step = hfm_step
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
@@ -539,6 +637,10 @@ def main() -> None:
         (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
     if a.variant == "guard_log":
         log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
+    if a.variant in ("hand_knn", "hand_rigid"):
+        log(f"RESULT {a.variant} (frame, far held vertices or hands, held): {fs['drops']}")
+    if a.variant == "strain_log":
+        log(f"RESULT strain (frame, p99 edge strain, [(strain, vertex kinds, u)] of the 5 most stretched edges, every hfm_step call): {fs['drops']}")
     if a.variant == "model_flow":
         log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
     if a.variant == "oracle_matches":

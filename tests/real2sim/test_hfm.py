@@ -226,6 +226,34 @@ def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
     assert len(hand_grasp(rest, HandMotion(hand0, hand0, cloud), held, hp)[0]) == 0
 
 
+def test_each_hand_moves_what_it_holds_as_one(world):
+    """Two hands, one over each hidden tip. The first turns as it lifts (its points move 2-6 cm,
+    by their position), the second slides. With ``motion: hand`` each tip moves by its own
+    hand's mean motion, so the held cloth keeps its shape; ``local`` medians pull the first
+    tip's vertices apart."""
+    _, tpl, _, rest = world
+    u = tpl.uv[:, 0]
+    tips = (u > 0.95) | (u < 0.05)
+    cloud = cloud_of(tpl, rest)
+    hidden = cloud[~tips[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
+    a, b = rest[u > 0.95] + [0.0, 0.0, 0.02], rest[u < 0.05] + [0.0, 0.0, 0.02]
+    x = (a[:, 0] - a[:, 0].min()) / np.ptp(a[:, 0])
+    step_a = np.c_[np.zeros((len(a), 2)), 0.02 + 0.04 * x]
+    step_b = np.tile([0.03, 0.0, 0.0], (len(b), 1))
+    motion = HandMotion(np.r_[a, b], np.r_[a + step_a, b + step_b], hidden)
+    assert len(np.unique(motion.hands(0.05))) == 2
+    hp = HFMParams().hand
+    assert hp.motion == "hand"
+    held, targets = hand_grasp(rest, motion, [], hp)
+    disp = targets - rest[held]
+    on_a = u[held] > 0.5
+    assert on_a.sum() >= (u > 0.95).sum() - 1 and (~on_a).sum() >= (u < 0.05).sum() - 1
+    np.testing.assert_allclose(disp[on_a], np.tile(step_a.mean(axis=0), (on_a.sum(), 1)), atol=1e-12)
+    np.testing.assert_allclose(disp[~on_a], np.tile([0.03, 0.0, 0.0], ((~on_a).sum(), 1)), atol=1e-12)
+    _, local = hand_grasp(rest, motion, [], hp.model_copy(update={"motion": "local"}))
+    assert np.ptp((local - rest[held])[on_a, 2]) > 0.005  # 7 mm across a 7 cm tip; 0 with motion: hand
+
+
 def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
     """The hand lifts the tip 4 cm; the cloud cannot see it (hidden) and no match reaches it:
     without the hand term the tip stays on the table, with it the tip follows the hand."""

@@ -39,6 +39,16 @@ class HandMotion:
     def seen(self) -> bool:
         return len(self.start) > 0
 
+    def hands(self, gap: float) -> np.ndarray:
+        """(H,) a label per hand point: single-linkage clusters of ``start`` whose points lie
+        within ``gap`` m of another of theirs, one per hand (two hands, or a hand and a far arm
+        part, come apart)."""
+        if len(self.start) < 2:
+            return np.zeros(len(self.start), np.int64)
+        from scipy.cluster.hierarchy import fclusterdata
+
+        return fclusterdata(np.asarray(self.start, np.float64), gap, criterion="distance", method="single").astype(np.int64)
+
     def hidden(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(N,) whether frame t-1's depth lies more than ``margin`` m in front of each point
         (N, 3): something (the hand, a lifted layer) stood between it and the camera. False

@@ -17,8 +17,8 @@ For frame t, from the estimate Y_{t-1}:
   point within ``hand.seen_distance``, or the depth of t-1 more than ``hand.hidden_margin`` in
   front of it: under the hand or a lifted layer) and that lies within ``hand.hold_radius`` of
   the hand's points is *held*; it stays held, frame after frame, while unseen and while the
-  hand is in view, and each frame it is pinned and moved by the median 3-D motion of the hand
-  points near it (:func:`hand_grasp`, :mod:`tiebot.perception.hand`). The held set is the
+  hand is in view, and each frame it is pinned and moved by the mean 3-D motion of the hand
+  that holds it (``hand.motion: hand``; :func:`hand_grasp`, :mod:`tiebot.perception.hand`). The held set is the
   loop's only state from frame to frame;
 * **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
   reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
@@ -212,8 +212,10 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``,
     or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
     within ``hold_radius``; once held it stays held while unseen and while
-    the hand is in view. Each moves by the median motion of the hand points within
-    ``motion_radius`` (all the hand's points if none is). A frame with no hand in view lets go
+    the hand is in view. With ``motion`` 'hand' the held vertices nearest one hand (its points
+    clustered, :meth:`HandMotion.hands`) all move by that hand's mean motion; with 'local' each
+    by the median motion of the hand points within ``motion_radius`` (all the hand's points if
+    none is). A frame with no hand in view lets go
     of everything: a vertex held then would be pinned where Y_{t-1} has it with nothing to
     vouch for that, and in the knot the vertices held so were mostly ones the estimate had
     misplaced (unseen *because* misplaced: 15–34 cm from the truth, pinned while the truth
@@ -233,6 +235,16 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     if not len(held):
         return held, np.zeros((0, 3))
     step = motion.end - motion.start
+    if params.motion == "hand":
+        # One motion per hand: per-vertex medians differ across a hand (fingers, palm and arm
+        # move apart as it turns), and pinning neighbours to them tears the held cloth apart
+        # (ring_lift: held edges 6.8x their rest length, frame after frame; docs/real2sim.md).
+        label = motion.hands(params.hand_gap)
+        owner = label[hand.query(mesh[held])[1]]
+        disp = np.zeros((len(held), 3))
+        for c in np.unique(owner):
+            disp[owner == c] = step[label == c].mean(axis=0)
+        return held, mesh[held] + disp
     fallback = np.median(step, axis=0)
     near = hand.query_ball_point(mesh[held], params.motion_radius)
     disp = np.stack([np.median(step[i], axis=0) if len(i) else fallback for i in near])
