@@ -90,6 +90,26 @@ Variants:
         colours earlier fits saw (model_flow.py), flow from that render to frame t
         (``--model-mode fill``: frame-to-frame matches for the vertices the model's miss;
         ``only``). Results in model_flow.py's docstring: not adopted.
+    relax: after each fit, every pin let go and ``--relax-steps`` more simulator steps. Measured
+        2026-12-17 with 10 (Ours, stored starts, m): knot-2 0.0224 -> 0.0229 (last frame 0.0417
+        -> 0.0263), ring_lift-0 0.0158 -> 0.0151. Not adopted (the lifted cloth sags).
+    strain_log: no change; logs the 99th-percentile edge strain of each fit and the kinds of
+        vertex (hand, cloud, match, free) at the five most stretched edges. 2026-12-17, ring_lift-0:
+        from frame 3 the worst edges join two *hand-held* vertices (6.82x rest, frames 7-14).
+    hand_rigid: each hand (its points clustered, 5 cm single linkage) moves the held vertices
+        nearest it by one rigid motion (Kabsch; ``--max-turn 0``: its mean translation only;
+        ``--near-only``: fitted to its points near the held cloth). Measured 2026-12-17 (Ours;
+        stored start / --perturb seeds 1, 2; m): translation only ring_lift-0 0.0115 / 0.0107 /
+        0.0111 (pipeline 0.0158 / 0.0143 / 0.0164), fold-0 0.0639 / 0.0773 / 0.0740 (0.0904 /
+        0.0752 / 0.0731), knot-2 0.0245 / 0.0268 / 0.0277 (0.0224 / 0.0261 / 0.0219), flip-0
+        0.0099 (0.0096 / 0.0097); with the turn (max 0.5 rad) ring_lift-0 0.0120, knot-2 0.0285;
+        near-only with the turn ring_lift-0 0.0146, knot-2 0.0217, fold-0 0.0930; near-only
+        translation ring_lift-0 0.0151, knot-2 0.0242, fold-0 0.0694, flip-0 0.0121. Translation
+        only adopted as ``hand.motion: hand`` (166a1e3); with it this variant and --max-turn 0
+        reproduce the pipeline (ring_lift-0 0.0115).
+    hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
+        nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
+        0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.
 """
 
 from __future__ import annotations
