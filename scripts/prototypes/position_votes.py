@@ -1,0 +1,273 @@
+"""PROTOTYPE, not used by the pipeline: Hough votes for keypoint *positions*, for the narrow tip
+under the demonstrator's hand (issue 5, Table 3).
+
+Why: the paper's decoding (the top 5 % of points by p_k, weighted mean) can only put a keypoint
+on cloud points near it. Where a hand hides the tip (Table 3 frames 20, 39, 58: the nearest cloud
+point 3.7-6.1 cm from it) the peak lands on other visible cloth, 13-14 cm off
+(docs/keypoints.md). VoteNet-style votes (Qi et al., ICCV 2019) let visible points farther along
+the tie say where the tip is: each point predicts its offset to each keypoint, and a second,
+wider probability q_k says which points' votes count.
+
+What it adds, on a subclass of the pipeline's net (two more 1x1 heads on the shared layer):
+
+* ``offset``: (N, 5, 3) m, point -> keypoint k; smooth L1 on offset / ``--scale`` (m), weighted
+  by the wide label q_k, so points up to about ``--alpha`` sigma away along the tie learn it;
+* ``wide``: (N, 5) sigmoid, label q_k = p_k ** (1 / alpha^2) = exp(-d^2 / 2 (alpha sigma)^2)
+  (the same geodesic distance as p_k), positive-weighted L2 as p_k's.
+
+It trains the chain Table 3 trains (the initial detector, 600 steps near frame 0's true shape,
+then one 150-step warm-started retrain near t-1 per test frame, the pipeline's seeds and
+clouds) and decodes every checkpoint on the test clouds both ways, so the comparison is paired:
+``top5`` is the pipeline's decoding of the same trunk, ``vote*`` the votes.
+
+    .venv/bin/python scripts/prototypes/position_votes.py --out .gpu/pv --prepare   # CPU: clouds, test pack
+    .venv/bin/python scripts/prototypes/position_votes.py --out .gpu/pv             # train and decode
+    ... --seed 1 --prepare; ... --seed 1 --device cuda                             # another draw, on a GPU
+
+``--prepare`` needs the simulator, PyBullet and the recordings (after ``dvc repro segment``); the
+training step needs only torch, numpy, pandas, pydantic and the cached ``clouds_<seed>_<frame>.npz``
+and ``test.npz``, so it runs on the device machine (which lacks warp and fpsample).
+``--baseline`` trains with the pipeline's losses only (the paired reference for z and x).
+
+Measured 2026-12-17 (this 2-core box, CPU, ~25 min a run; docs/keypoints.md, "Position votes"):
+position, top 5 % -> votes (pvote5), seeds 0 / 1 / 2: 0.0377 -> 0.0331, 0.0328 -> 0.0244,
+0.0264 -> 0.0230 m (hidden keypoints 25-44 % lower, in view unchanged); but z against the
+pipeline's training on the same batches: seed 0 15.4 -> 28.6 deg, seed 2 50.4 -> 66.7 deg.
+Not adopted.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+import tiebot.nets.keypoint_train as kt
+from tiebot.nets.pointnet2 import NUM_KEYPOINTS, KeypointNet, KeypointOutput
+
+ALPHA, SCALE, WEIGHT = 3.0, 0.05, 1.0
+BASELINE = False  # --baseline: the pipeline's losses only (the trunk trains as Table 3's; the extra heads stay untrained)
+
+
+class VoteNet(KeypointNet):
+    """The pipeline's net plus ``offset`` (5 x 3) and ``wide`` (5) heads."""
+
+    def __init__(self, cfg=None):
+        super().__init__(cfg)
+        self.offset = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS * 3, 1)
+        self.wide = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS, 1)
+
+    def forward(self, xyz, feats=None):
+        first = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
+        levels = [(xyz, first)]
+        for sa in self.sa:
+            levels.append(sa(*levels[-1]))
+        x = levels[-1][1]
+        for i, fp in enumerate(self.fp):
+            fine_xyz, fine_feats = levels[-2 - i]
+            x = fp(fine_xyz, levels[-1 - i][0], fine_feats, x)
+        h = self.shared(x.transpose(1, 2))
+        v = self.votes(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 2, 3)
+        v = F.normalize(v, dim=-1)
+        out = KeypointOutput(
+            prob=torch.sigmoid(self.prob(h)).transpose(1, 2),
+            normal=F.normalize(self.normal(h), dim=1).transpose(1, 2),
+            direction=F.normalize(self.direction(h), dim=1).transpose(1, 2),
+            vote_z=v[..., 0, :], vote_x=v[..., 1, :],
+        )
+        out.offset = SCALE * self.offset(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 3)
+        out.wide = torch.sigmoid(self.wide(h)).transpose(1, 2)
+        return out
+
+
+_make_batch, _losses = kt.make_batch, kt.losses
+
+
+def make_batch(clouds, idx, params, rng, colour, device):
+    """The pipeline's batch plus ``kpos`` (B, 5, 3): the keypoints in the augmented frame.
+
+    Replays the pipeline's augmentation draws (same rng order) on the keypoint positions: the
+    cloud is centred, rotated by R and scaled by s; noise is per point, so the keypoints skip it.
+    """
+    state = rng.bit_generator.state
+    b = _make_batch(clouds, idx, params, rng, colour, device)
+    after = rng.bit_generator.state
+    rng.bit_generator.state = state
+    pts = clouds.points[idx].astype(np.float64)
+    kpos = clouds.poses[idx, :, :3, 3].astype(np.float64) - kt.centre(pts)[:, None, :]
+    if params is not None:
+        R = kt._rotations(rng, len(idx), params.rotate, params.tilt)
+        s = rng.uniform(*params.scale, (len(idx), 1, 1))
+        kpos = np.einsum("bij,bnj->bni", R, kpos) * s
+    rng.bit_generator.state = after
+    b.kpos = torch.as_tensor(kpos.astype(np.float32), device=device)
+    return b
+
+
+def losses(net, b, direction_weight, positive_weight=0.0):
+    terms = _losses(net, b, direction_weight, positive_weight)
+    if BASELINE:
+        return terms
+    out = net._last  # set by the hook below: one forward pass per step
+    q = b.prob.clamp_min(1e-30) ** (1.0 / ALPHA**2)
+    wide = kt.probability_loss(out.wide, q, positive_weight)
+    target = b.kpos[:, None, :, :] - b.xyz[:, :, None, :]  # (B, N, 5, 3)
+    err = F.smooth_l1_loss(out.offset / SCALE, target / SCALE, reduction="none", beta=0.2).sum(-1)
+    off = (q * err).sum() / q.sum().clamp_min(1e-6)
+    terms["total"] = terms["total"] + wide + WEIGHT * off
+    terms["wide"], terms["offset"] = wide, off
+    return terms
+
+
+def _remember(module, inputs, output):
+    module._last = output
+
+
+def decode_votes(points, out, j, share, power, shift=None):
+    """Keypoint j's position from the offset votes of the top ``share`` of points by q_j,
+    weighted q**power; ``shift``: then mean-shift (3 rounds) over votes within ``shift`` m."""
+    q = out["wide"][:, j]
+    top = max(1, int(round(share * len(points))))
+    idx = np.argpartition(-q, top - 1)[:top]
+    votes = points[idx] + out["offset"][idx, j]
+    w = q[idx] ** power
+    p = w @ votes / w.sum()
+    for _ in range(3 if shift else 0):
+        near = np.linalg.norm(votes - p, axis=1) < shift
+        if near.any():
+            p = w[near] @ votes[near] / w[near].sum()
+    return p
+
+
+def variants(points, out, dec_params):
+    """name -> (5, 3) decoded positions."""
+    from tiebot.perception.keypoints import decode
+
+    base = decode(points, out["prob"], out["normal"], out["direction"], dec_params, (out["vote_z"], out["vote_x"]))
+    res = {"top5": base.poses[:, :3, 3]}
+    for share in (0.05, 0.1, 0.2):
+        for power in (1, 4):
+            res[f"vote{int(share * 100)}p{power}"] = np.array([decode_votes(points, out, j, share, power) for j in range(5)])
+            res[f"vote{int(share * 100)}p{power}ms"] = np.array([decode_votes(points, out, j, share, power, 0.03) for j in range(5)])
+    # top-5 % of p, their votes: the pipeline's points, voting
+    pv = dict(out, wide=out["prob"])
+    res["pvote5"] = np.array([decode_votes(points, pv, j, 0.05, 1) for j in range(5)])
+    return res, base
+
+
+def angle_deg(a, b):
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip((a * b).sum(-1), -1.0, 1.0)))
+
+
+FIELDS = ("points", "colours", "prob", "z", "x", "poses")
+
+
+def prepare(cfg, out: Path, seed: int) -> None:
+    """Training clouds of the chain for ``seed`` and the test pack (needs the simulator, PyBullet,
+    fpsample and the recordings: the CPU machine)."""
+    from tiebot.cloth.template import load_template
+    from tiebot.eval.keypoints import true_keypoint_poses
+    from tiebot.eval.truth import demo_template, true_shape
+    from tiebot.io.recording import read_recording
+    from tiebot.perception.keypoints import sample_cloud
+    from tiebot.real2sim.keypoint_retrain import KeypointTrainer
+    from tiebot.stages.keypoint_table import test_frames, visible_keypoints
+    from tiebot.stages.keypoints import frame_cloud, recording_camera
+
+    ev = cfg.keypoints.eval
+    truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
+    frames = test_frames(len(truth), ev.frames)
+    tpl = load_template(Path("data/templates/tie.ply"))
+    ttpl = demo_template(cfg, truth)
+    pack = out / "test.npz"
+    if not pack.is_file():
+        test = {}
+        for t in frames:
+            pts, col = frame_cloud(seg, t)
+            pts = np.asarray(pts, np.float64)
+            idx = sample_cloud(pts, cfg.keypoints.net.points, np.random.default_rng(cfg.seed))
+            true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
+            test |= {f"points_{t}": pts[idx], f"colours_{t}": np.asarray(col)[idx], f"true_{t}": true, f"seen_{t}": visible_keypoints(pts, true)}
+        np.savez_compressed(pack, frames=np.array(frames), **test)
+    for i, t in enumerate([0, *frames]):
+        path = out / f"clouds_{seed}_{t}.npz"
+        if path.is_file():
+            continue
+        with KeypointTrainer(cfg, tpl, recording_camera(truth)) as tr:
+            cs, _, _ = tr.clouds_near(true_shape(ttpl, truth, max(t - 1, 0), tpl), cfg.keypoints.data.shapes, seed + i)
+        np.savez_compressed(path, **{f: getattr(cs, f) for f in FIELDS})
+
+
+def main():
+    global ALPHA, WEIGHT, BASELINE
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=Path("/tmp/pv"), help="clouds, test pack and results")
+    ap.add_argument("--seed", type=int, default=0, help="replaces params' seed (the pipeline's is 0)")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--prepare", action="store_true", help="only make the clouds and the test pack (CPU machine)")
+    ap.add_argument("--alpha", type=float, default=ALPHA)
+    ap.add_argument("--weight", type=float, default=WEIGHT)
+    ap.add_argument("--tag", default="")
+    ap.add_argument("--baseline", action="store_true", help="train with the pipeline's losses only (its z and x, paired)")
+    ap.add_argument("--quick", action="store_true", help="3 steps per training: a smoke test of the script")
+    a = ap.parse_args()
+    ALPHA, WEIGHT, BASELINE = a.alpha, a.weight, a.baseline
+    a.out.mkdir(parents=True, exist_ok=True)
+    from tiebot.config import load
+    from tiebot.real2sim.keypoint_data import CloudSet
+
+    cfg = load("params.yaml")
+    cfg = cfg.model_copy(update={"seed": a.seed})
+    if a.prepare:
+        prepare(cfg, a.out, a.seed)
+        return
+    dev = torch.device(a.device)
+    test = np.load(a.out / "test.npz")
+    frames = [int(t) for t in test["frames"]]
+    plan = [(0, a.seed)] + [(t, a.seed + 1 + i) for i, t in enumerate(frames)]  # (test frame, seed); 0: the initial detector
+    sets = []
+    for t, _ in plan:
+        z = np.load(a.out / f"clouds_{a.seed}_{t}.npz")
+        sets.append(CloudSet(*(z[f] for f in FIELDS)))
+    kt.make_batch, kt.losses = make_batch, losses
+    torch.manual_seed(a.seed)
+    net = VoteNet(kt.net_config(cfg.keypoints.net))
+    net.register_forward_hook(_remember)
+
+    rows = []
+    for (t, seed), cs in zip(plan, sets):
+        steps = cfg.keypoints.train.steps if t == 0 else cfg.keypoints.train.retrain_steps
+        steps = 3 if a.quick else steps
+        hist = kt.train(net, cs, cfg.keypoints.train, steps, seed, dev, f"train {t}")
+        print(f"frame {t}: last losses", {k: round(v, 4) for k, v in hist[-1].items()}, flush=True)
+        if t == 0:
+            continue
+        pts, col, true, seen = (test[f"{k}_{t}"] for k in ("points", "colours", "true", "seen"))
+        with torch.no_grad():
+            c = kt.centre(pts)
+            o = net(torch.as_tensor((pts - c)[None], dtype=torch.float32, device=dev), torch.as_tensor(col[None], dtype=torch.float32, device=dev))
+        out = {k: getattr(o, k)[0].cpu().numpy().astype(np.float64) for k in ("prob", "normal", "direction", "vote_z", "vote_x", "offset", "wide")}
+        res, base = variants(pts, out, cfg.keypoints.decode)
+        z_err, x_err = angle_deg(base.poses[:, :3, 2], true[:, :3, 2]), angle_deg(base.poses[:, :3, 0], true[:, :3, 0])
+        for name, pos in res.items():
+            err = np.linalg.norm(pos - true[:, :3, 3], axis=1)
+            rows += [dict(seed=a.seed, alpha=ALPHA, weight=WEIGHT, frame=t, keypoint=k, visible=bool(seen[k]), decode=name,
+                          position=float(err[k]), z=float(z_err[k]), x=float(x_err[k])) for k in range(5)]
+    df = pd.DataFrame(rows)
+    df.to_csv(a.out / f"position_votes_{a.seed}{a.tag}.csv", index=False)
+    pd.set_option("display.width", 220)
+    print(f"RESULT seed {a.seed} alpha {ALPHA} weight {WEIGHT}")
+    print(df.groupby("decode").position.mean().sort_values().round(4).to_string())
+    print("in view:", df[df.visible].groupby("decode").position.mean().round(4).to_dict())
+    print(df[df.decode.isin(["top5", "vote10p1", "vote10p1ms", "vote20p4ms"])].pivot_table(index=["frame", "keypoint"], columns="decode", values="position").round(3))
+    print("angles (vote axes, the pipeline's decoding):", df[df.decode == "top5"][["z", "x"]].mean().round(2).to_dict())
+
+
+if __name__ == "__main__":
+    main()
