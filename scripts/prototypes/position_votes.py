@@ -32,8 +32,8 @@ and ``test.npz``, so it runs on the device machine (which lacks warp and fpsampl
 Measured 2026-12-17 (this 2-core box, CPU, ~25 min a run; docs/keypoints.md, "Position votes"):
 position, top 5 % -> votes (pvote5), seeds 0 / 1 / 2: 0.0377 -> 0.0331, 0.0328 -> 0.0244,
 0.0264 -> 0.0230 m (hidden keypoints 25-44 % lower, in view unchanged); but z against the
-pipeline's training on the same batches: seed 0 15.4 -> 28.6 deg, seed 2 50.4 -> 66.7 deg.
-Not adopted.
+pipeline's training on the same batches: seed 0 15.4 -> 28.6 deg, seed 2 50.4 -> 66.7 deg;
+``--own-layer`` (seed 0) 0.0403 -> 0.0361 m, z 21.9 deg. Not adopted.
 """
 from __future__ import annotations
 
@@ -50,6 +50,7 @@ import tiebot.nets.keypoint_train as kt
 from tiebot.nets.pointnet2 import NUM_KEYPOINTS, KeypointNet, KeypointOutput
 
 ALPHA, SCALE, WEIGHT = 3.0, 0.05, 1.0
+OWN_LAYER = False  # --own-layer: offset and wide heads on a head layer of their own (not the axes' 64 channels)
 BASELINE = False  # --baseline: the pipeline's losses only (the trunk trains as Table 3's; the extra heads stay untrained)
 
 
@@ -60,6 +61,10 @@ class VoteNet(KeypointNet):
         super().__init__(cfg)
         self.offset = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS * 3, 1)
         self.wide = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS, 1)
+        if OWN_LAYER:
+            from tiebot.nets.pointnet2 import _mlp
+
+            self.shared2 = _mlp([self.cfg.fp[-1][-1], self.cfg.head], nn.Conv1d)
 
     def forward(self, xyz, feats=None):
         first = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
@@ -79,6 +84,8 @@ class VoteNet(KeypointNet):
             direction=F.normalize(self.direction(h), dim=1).transpose(1, 2),
             vote_z=v[..., 0, :], vote_x=v[..., 1, :],
         )
+        if OWN_LAYER:
+            h = self.shared2(x.transpose(1, 2))
         out.offset = SCALE * self.offset(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 3)
         out.wide = torch.sigmoid(self.wide(h)).transpose(1, 2)
         return out
@@ -205,7 +212,7 @@ def prepare(cfg, out: Path, seed: int) -> None:
 
 
 def main():
-    global ALPHA, WEIGHT, BASELINE
+    global ALPHA, WEIGHT, BASELINE, OWN_LAYER
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path("/tmp/pv"), help="clouds, test pack and results")
     ap.add_argument("--seed", type=int, default=0, help="replaces params' seed (the pipeline's is 0)")
@@ -215,9 +222,10 @@ def main():
     ap.add_argument("--weight", type=float, default=WEIGHT)
     ap.add_argument("--tag", default="")
     ap.add_argument("--baseline", action="store_true", help="train with the pipeline's losses only (its z and x, paired)")
+    ap.add_argument("--own-layer", action="store_true", help="offset and wide heads on their own head layer")
     ap.add_argument("--quick", action="store_true", help="3 steps per training: a smoke test of the script")
     a = ap.parse_args()
-    ALPHA, WEIGHT, BASELINE = a.alpha, a.weight, a.baseline
+    ALPHA, WEIGHT, BASELINE, OWN_LAYER = a.alpha, a.weight, a.baseline, a.own_layer
     a.out.mkdir(parents=True, exist_ok=True)
     from tiebot.config import load
     from tiebot.real2sim.keypoint_data import CloudSet
