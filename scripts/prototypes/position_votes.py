@@ -65,27 +65,14 @@ class VoteNet(KeypointNet):
             from tiebot.nets.pointnet2 import _mlp
 
             self.shared2 = _mlp([self.cfg.fp[-1][-1], self.cfg.head], nn.Conv1d)
+        # The shared head layer's input and output, caught on the pipeline's own forward pass.
+        self.shared.register_forward_hook(lambda m, i, o: setattr(self, "_h", (i[0], o)))
 
     def forward(self, xyz, feats=None):
-        first = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
-        levels = [(xyz, first)]
-        for sa in self.sa:
-            levels.append(sa(*levels[-1]))
-        x = levels[-1][1]
-        for i, fp in enumerate(self.fp):
-            fine_xyz, fine_feats = levels[-2 - i]
-            x = fp(fine_xyz, levels[-1 - i][0], fine_feats, x)
-        h = self.shared(x.transpose(1, 2))
-        v = self.votes(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 2, 3)
-        v = F.normalize(v, dim=-1)
-        out = KeypointOutput(
-            prob=torch.sigmoid(self.prob(h)).transpose(1, 2),
-            normal=F.normalize(self.normal(h), dim=1).transpose(1, 2),
-            direction=F.normalize(self.direction(h), dim=1).transpose(1, 2),
-            vote_z=v[..., 0, :], vote_x=v[..., 1, :],
-        )
+        out = super().forward(xyz, feats)
+        x, h = self._h
         if OWN_LAYER:
-            h = self.shared2(x.transpose(1, 2))
+            h = self.shared2(x)
         out.offset = SCALE * self.offset(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 3)
         out.wide = torch.sigmoid(self.wide(h)).transpose(1, 2)
         return out
