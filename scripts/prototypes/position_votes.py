@@ -189,13 +189,13 @@ def prepare(cfg, out: Path, seed: int) -> None:
             true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
             test |= {f"points_{t}": pts[idx], f"colours_{t}": np.asarray(col)[idx], f"true_{t}": true, f"seen_{t}": visible_keypoints(pts, true)}
         np.savez_compressed(pack, frames=np.array(frames), **test)
-    for i, t in enumerate([0, *frames]):
-        path = out / f"clouds_{seed}_{t}.npz"
-        if path.is_file():
-            continue
-        with KeypointTrainer(cfg, tpl, recording_camera(truth)) as tr:
+    todo = [(i, t) for i, t in enumerate([0, *frames]) if not (out / f"clouds_{seed}_{t}.npz").is_file()]
+    if not todo:
+        return
+    with KeypointTrainer(cfg, tpl, recording_camera(truth)) as tr:  # one set of simulator workers for every set
+        for i, t in todo:
             cs, _, _ = tr.clouds_near(true_shape(ttpl, truth, max(t - 1, 0), tpl), cfg.keypoints.data.shapes, seed + i)
-        np.savez_compressed(path, **{f: getattr(cs, f) for f in FIELDS})
+            np.savez_compressed(out / f"clouds_{seed}_{t}.npz", **{f: getattr(cs, f) for f in FIELDS})
 
 
 def main():
