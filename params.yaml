@@ -132,6 +132,8 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     fp: [[256, 256], [256, 128], [128, 128], [128, 64]]
     head: 64
     votes: true         # also every point's vote for each keypoint's z and x axes (decode axes: vote; docs/keypoints.md, "Axes by votes")
+    position_votes: true  # also every point's offset to each keypoint, on detached features (decode position: vote; docs/keypoints.md, "Position votes")
+    offset_scale: 0.05  # m: the offset head's unit
   data:                 # shapes simulated near a mesh (tiebot/real2sim/keypoint_data.py)
     shapes: 16
     views: 3
@@ -167,8 +169,11 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     rotate: 0.3         # rad about the vertical: shapes near the estimate keep its pose
     tilt: 0.05
     colour_jitter: 0.2
+    offset_weight: 1.0  # the position-vote offset loss (it trains only the offset head: detached)
+    vote_width: 3.0     # offsets learnt by points within about 3 sigma (11 cm) along the tie: label weight p**(1/9)
   decode:
     top_share: 0.05
+    position: vote      # vote: the top share's votes for the keypoint's position (paired, same trunks, Table 3 Iterative seeds 0 / 1: 0.0403 -> 0.0366, 0.0253 -> 0.0219 m; the hidden tips); top: the top share's own positions (the paper)
     axes: vote          # vote: the top share's votes for the keypoint's own axes (paired, same checkpoints, Table 3 Iterative z / x: seed 0 24.6 / 31.8 -> 18.9 / 15.6 deg, seed 1 24.4 / 34.1 -> 13.3 / 12.9); top: the top share's own axes, weighted by p**axis_power; ball: every point within axis_radius (the 3 cm ball: Table 3 z / x 22.9 / 27.9 deg, top p**16: 19.6 / 22.7, same checkpoints)
     axis_power: 16
     axis_radius: 0.03

@@ -233,6 +233,9 @@ class KeypointNetParams(_Strict):
     )
     head: int = Field(64, ge=8)
     votes: bool = Field(False, description="also a head where each point votes for every keypoint's axes (decode axes: vote)")
+    position_votes: bool = Field(False, description="also a head where each point votes for every keypoint's position "
+                                 "(its offset to it, on detached features; decode position: vote)")
+    offset_scale: float = Field(0.05, gt=0, description="the offset head's unit, m")
 
     @model_validator(mode="after")
     def _check(self) -> KeypointNetParams:
@@ -285,12 +288,18 @@ class KeypointTrainParams(_Strict):
     rotate: float = Field(0.3, ge=0, description="augmentation: largest turn about the vertical, rad")
     tilt: float = Field(0.05, ge=0, description="augmentation: largest tilt, rad")
     colour_jitter: float = Field(0.2, ge=0, description="augmentation: brightness change, share")
+    offset_weight: float = Field(1.0, ge=0, description="weight of the position-vote offset loss (net.position_votes)")
+    vote_width: float = Field(3.0, gt=0, description="position votes are learnt by points within about this many "
+                              "label widths σ of a keypoint (the loss weight p**(1/vote_width²))")
 
 
 class KeypointDecodeParams(_Strict):
     """Inference decoding (paper appendix): top share per keypoint, weighted mean, neighbour axes."""
 
     top_share: float = Field(0.05, gt=0, le=1)
+    position: Literal["top", "vote"] = Field(
+        "top", description="top: the weighted mean of the top share's points (the paper); vote: the weighted mean of "
+                           "the positions those points vote for (needs keypoints.net.position_votes)")
     axes: Literal["top", "ball", "vote"] = Field(
         "top", description="top: the axes average the top share's predictions, weighted by p**axis_power; "
                            "ball: they average every prediction within axis_radius of the keypoint")
@@ -320,6 +329,8 @@ class KeypointsConfig(_Strict):
     def _check(self) -> KeypointsConfig:
         if self.decode.axes == "vote" and not self.net.votes:
             raise ValueError("keypoints.decode.axes 'vote' needs keypoints.net.votes: true (the vote head)")
+        if self.decode.position == "vote" and not self.net.position_votes:
+            raise ValueError("keypoints.decode.position 'vote' needs keypoints.net.position_votes: true (the offset head)")
         return self
 
 

@@ -51,6 +51,8 @@ from tiebot.nets.pointnet2 import NUM_KEYPOINTS, KeypointNet, KeypointOutput
 
 ALPHA, SCALE, WEIGHT = 3.0, 0.05, 1.0
 OWN_LAYER = False  # --own-layer: offset and wide heads on a head layer of their own (not the axes' 64 channels)
+DETACH = False  # --detach: the extra heads read detached features, so the trunk trains exactly as the pipeline's
+WIDE_AXES = False  # --wide-axes: a third head, keypoint k's z and x axes as every point sees it, weighted by the wide q
 BASELINE = False  # --baseline: the pipeline's losses only (the trunk trains as Table 3's; the extra heads stay untrained)
 
 
@@ -59,51 +61,37 @@ class VoteNet(KeypointNet):
 
     def __init__(self, cfg=None):
         super().__init__(cfg)
-        self.offset = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS * 3, 1)
+        self.poffset = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS * 3, 1)
         self.wide = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS, 1)
         if OWN_LAYER:
             from tiebot.nets.pointnet2 import _mlp
 
             self.shared2 = _mlp([self.cfg.fp[-1][-1], self.cfg.head], nn.Conv1d)
+        if WIDE_AXES:
+            self.waxes = nn.Conv1d(self.cfg.head, NUM_KEYPOINTS * 6, 1)
         # The shared head layer's input and output, caught on the pipeline's own forward pass.
         self.shared.register_forward_hook(lambda m, i, o: setattr(self, "_h", (i[0], o)))
 
     def forward(self, xyz, feats=None):
         out = super().forward(xyz, feats)
         x, h = self._h
+        if DETACH:  # no gradient from the votes into the trunk: z and x stay the pipeline's
+            x, h = x.detach(), h.detach()
         if OWN_LAYER:
             h = self.shared2(x)
-        out.offset = SCALE * self.offset(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 3)
+        out.offset = SCALE * self.poffset(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 3)
         out.wide = torch.sigmoid(self.wide(h)).transpose(1, 2)
+        if WIDE_AXES:
+            v = F.normalize(self.waxes(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 2, 3), dim=-1)
+            out.wide_z, out.wide_x = v[..., 0, :], v[..., 1, :]
         return out
 
 
-_make_batch, _losses = kt.make_batch, kt.losses
+_losses = kt.losses
 
 
-def make_batch(clouds, idx, params, rng, colour, device):
-    """The pipeline's batch plus ``kpos`` (B, 5, 3): the keypoints in the augmented frame.
-
-    Replays the pipeline's augmentation draws (same rng order) on the keypoint positions: the
-    cloud is centred, rotated by R and scaled by s; noise is per point, so the keypoints skip it.
-    """
-    state = rng.bit_generator.state
-    b = _make_batch(clouds, idx, params, rng, colour, device)
-    after = rng.bit_generator.state
-    rng.bit_generator.state = state
-    pts = clouds.points[idx].astype(np.float64)
-    kpos = clouds.poses[idx, :, :3, 3].astype(np.float64) - kt.centre(pts)[:, None, :]
-    if params is not None:
-        R = kt._rotations(rng, len(idx), params.rotate, params.tilt)
-        s = rng.uniform(*params.scale, (len(idx), 1, 1))
-        kpos = np.einsum("bij,bnj->bni", R, kpos) * s
-    rng.bit_generator.state = after
-    b.kpos = torch.as_tensor(kpos.astype(np.float32), device=device)
-    return b
-
-
-def losses(net, b, direction_weight, positive_weight=0.0):
-    terms = _losses(net, b, direction_weight, positive_weight)
+def losses(net, b, direction_weight, positive_weight=0.0, *_):
+    terms = _losses(net, b, direction_weight, positive_weight)  # the pipeline's terms (its own offset head off)
     if BASELINE:
         return terms
     out = net._last  # set by the hook below: one forward pass per step
@@ -114,6 +102,11 @@ def losses(net, b, direction_weight, positive_weight=0.0):
     off = (q * err).sum() / q.sum().clamp_min(1e-6)
     terms["total"] = terms["total"] + wide + WEIGHT * off
     terms["wide"], terms["offset"] = wide, off
+    if WIDE_AXES:  # the pipeline's vote loss, weighted by q instead of p
+        w = q[..., None]
+        err = (out.wide_z - b.kz[:, None]).abs().sum(-1, keepdim=True) + (out.wide_x - b.kx[:, None]).abs().sum(-1, keepdim=True)
+        terms["wide_axes"] = (w * err).sum() / w.sum().clamp_min(1e-6)
+        terms["total"] = terms["total"] + terms["wide_axes"]
     return terms
 
 
@@ -137,8 +130,20 @@ def decode_votes(points, out, j, share, power, shift=None):
     return p
 
 
+def decode_axes(out, key, j, share, power):
+    """Keypoint j's (z, x) from the wide axis head, over the top ``share`` of points by ``out[key]``."""
+    from tiebot.cloth.keypoint_frames import orthonormal_frame
+
+    q = out[key][:, j]
+    top = max(1, int(round(share * len(q))))
+    idx = np.argpartition(-q, top - 1)[:top]
+    w = q[idx] ** power
+    f = orthonormal_frame(w @ out["wide_z"][idx, j], w @ out["wide_x"][idx, j])
+    return f[:, 2], f[:, 0]
+
+
 def variants(points, out, dec_params):
-    """name -> (5, 3) decoded positions."""
+    """name -> (5, 3) decoded positions, and name -> (z, x) (5, 3) each for the axis variants."""
     from tiebot.perception.keypoints import decode
 
     base = decode(points, out["prob"], out["normal"], out["direction"], dec_params, (out["vote_z"], out["vote_x"]))
@@ -150,7 +155,12 @@ def variants(points, out, dec_params):
     # top-5 % of p, their votes: the pipeline's points, voting
     pv = dict(out, wide=out["prob"])
     res["pvote5"] = np.array([decode_votes(points, pv, j, 0.05, 1) for j in range(5)])
-    return res, base
+    axes = {}
+    if "wide_z" in out:
+        for key, share, power in (("prob", 0.05, 1), ("wide", 0.05, 1), ("wide", 0.1, 1), ("wide", 0.2, 4)):
+            zx = [decode_axes(out, key, j, share, power) for j in range(5)]
+            axes[f"wax_{key[0]}{int(share * 100)}p{power}"] = (np.array([a for a, _ in zx]), np.array([b for _, b in zx]))
+    return res, base, axes
 
 
 def angle_deg(a, b):
@@ -199,7 +209,7 @@ def prepare(cfg, out: Path, seed: int) -> None:
 
 
 def main():
-    global ALPHA, WEIGHT, BASELINE, OWN_LAYER
+    global ALPHA, WEIGHT, BASELINE, OWN_LAYER, DETACH, WIDE_AXES
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path("/tmp/pv"), help="clouds, test pack and results")
     ap.add_argument("--seed", type=int, default=0, help="replaces params' seed (the pipeline's is 0)")
@@ -210,9 +220,11 @@ def main():
     ap.add_argument("--tag", default="")
     ap.add_argument("--baseline", action="store_true", help="train with the pipeline's losses only (its z and x, paired)")
     ap.add_argument("--own-layer", action="store_true", help="offset and wide heads on their own head layer")
+    ap.add_argument("--detach", action="store_true", help="the extra heads on detached features (the trunk trains as --baseline)")
+    ap.add_argument("--wide-axes", action="store_true", help="a wide axis head too (z, x as far points see them)")
     ap.add_argument("--quick", action="store_true", help="3 steps per training: a smoke test of the script")
     a = ap.parse_args()
-    ALPHA, WEIGHT, BASELINE, OWN_LAYER = a.alpha, a.weight, a.baseline, a.own_layer
+    ALPHA, WEIGHT, BASELINE, OWN_LAYER, DETACH, WIDE_AXES = a.alpha, a.weight, a.baseline, a.own_layer, a.detach, a.wide_axes
     a.out.mkdir(parents=True, exist_ok=True)
     from tiebot.config import load
     from tiebot.real2sim.keypoint_data import CloudSet
@@ -230,9 +242,9 @@ def main():
     for t, _ in plan:
         z = np.load(a.out / f"clouds_{a.seed}_{t}.npz")
         sets.append(CloudSet(*(z[f] for f in FIELDS)))
-    kt.make_batch, kt.losses = make_batch, losses
+    kt.losses = losses  # the batches carry the keypoint positions (kpos) since the pipeline adopted the votes
     torch.manual_seed(a.seed)
-    net = VoteNet(kt.net_config(cfg.keypoints.net))
+    net = VoteNet(kt.net_config(cfg.keypoints.net.model_copy(update={"position_votes": False})))
     net.register_forward_hook(_remember)
 
     rows = []
@@ -247,10 +259,14 @@ def main():
         with torch.no_grad():
             c = kt.centre(pts)
             o = net(torch.as_tensor((pts - c)[None], dtype=torch.float32, device=dev), torch.as_tensor(col[None], dtype=torch.float32, device=dev))
-        out = {k: getattr(o, k)[0].cpu().numpy().astype(np.float64) for k in ("prob", "normal", "direction", "vote_z", "vote_x", "offset", "wide")}
-        res, base = variants(pts, out, cfg.keypoints.decode)
-        z_err, x_err = angle_deg(base.poses[:, :3, 2], true[:, :3, 2]), angle_deg(base.poses[:, :3, 0], true[:, :3, 0])
+        keys = ("prob", "normal", "direction", "vote_z", "vote_x", "offset", "wide") + (("wide_z", "wide_x") if WIDE_AXES else ())
+        out = {k: getattr(o, k)[0].cpu().numpy().astype(np.float64) for k in keys}
+        res, base, axes = variants(pts, out, cfg.keypoints.decode)
+        z_base, x_base = angle_deg(base.poses[:, :3, 2], true[:, :3, 2]), angle_deg(base.poses[:, :3, 0], true[:, :3, 0])
+        for name, (az, ax) in axes.items():  # axis variants: the pipeline's positions
+            res[name] = (base.poses[:, :3, 3], angle_deg(az, true[:, :3, 2]), angle_deg(ax, true[:, :3, 0]))
         for name, pos in res.items():
+            pos, z_err, x_err = pos if isinstance(pos, tuple) else (pos, z_base, x_base)
             err = np.linalg.norm(pos - true[:, :3, 3], axis=1)
             rows += [dict(seed=a.seed, alpha=ALPHA, weight=WEIGHT, frame=t, keypoint=k, visible=bool(seen[k]), decode=name,
                           position=float(err[k]), z=float(z_err[k]), x=float(x_err[k])) for k in range(5)]
@@ -262,6 +278,7 @@ def main():
     print("in view:", df[df.visible].groupby("decode").position.mean().round(4).to_dict())
     print(df[df.decode.isin(["top5", "vote10p1", "vote10p1ms", "vote20p4ms"])].pivot_table(index=["frame", "keypoint"], columns="decode", values="position").round(3))
     print("angles (vote axes, the pipeline's decoding):", df[df.decode == "top5"][["z", "x"]].mean().round(2).to_dict())
+    print("angles by decoding:", df.groupby("decode")[["z", "x"]].mean().round(2).to_string())
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from tiebot.config import KeypointNetParams, KeypointTrainParams
-from tiebot.nets.keypoint_train import load_checkpoint, net_config, probability_loss, save_checkpoint, train
+from tiebot.nets.keypoint_train import load_checkpoint, make_batch, net_config, probability_loss, save_checkpoint, train
 from tiebot.nets.pointnet2 import KeypointNet
 from tiebot.real2sim.keypoint_data import CloudSet
 
@@ -24,6 +24,7 @@ def _clouds(n=6, points=128, seed=0):
     poses = np.tile(np.eye(4), (n, 5, 1, 1))
     poses[..., :3, 2] = [0.0, 0.0, -1.0]  # z down, x along +x: the strips' keypoint frames
     poses[..., :3, 1] = [0.0, -1.0, 0.0]
+    poses[..., :3, 3] = np.c_[centres, np.zeros((5, 2))]
     return CloudSet(pts.astype(np.float32), np.full(pts.shape, 0.6, np.float32), prob.astype(np.float32), z, x, poses)
 
 
@@ -47,6 +48,29 @@ def test_training_lowers_the_loss_and_repeats_bit_for_bit():
 def test_the_vote_head_learns_the_keypoint_frames():
     _, hist = _fit(25, net_params=NET.model_copy(update={"votes": True}))
     assert np.mean([h["vote"] for h in hist[-5:]]) < 0.7 * np.mean([h["vote"] for h in hist[:5]])
+
+
+def test_position_votes_learn_offsets_and_leave_the_rest_of_the_net_as_it_trains_without_them():
+    # 150 steps: a linear head on detached features learns slowly (25 steps: 2.22 -> 2.00,
+    # 150: 2.28 -> 1.32).
+    plain, _ = _fit(150)
+    voting, hist = _fit(150, net_params=NET.model_copy(update={"position_votes": True}))
+    assert np.mean([h["offset"] for h in hist[-5:]]) < 0.7 * np.mean([h["offset"] for h in hist[:5]])
+    mine = voting.state_dict()
+    for k, v in plain.state_dict().items():  # the head is detached: the trunk trains bit for bit as without it
+        assert torch.equal(v, mine[k]), k
+    assert {k for k in mine if k not in plain.state_dict()} == {"offset.weight", "offset.bias"}
+
+
+def test_batch_keypoints_follow_the_augmentation_of_the_points():
+    cs = _clouds(n=3)
+    k = np.argmin(np.abs(cs.points[..., 0:1] - cs.poses[:, None, :, 0, 3]), axis=1)  # (3, 5): the point nearest each keypoint
+    cs.points[np.arange(3)[:, None], k] = cs.poses[:, :, :3, 3]  # ... moved onto it
+    b = make_batch(cs, np.arange(3), KeypointTrainParams(noise=0.0, rotate=1.0, tilt=0.3, scale=(0.5, 1.5)),
+                   np.random.default_rng(3), False, torch.device("cpu"))
+    on = b.xyz[torch.arange(3)[:, None], torch.as_tensor(k)]
+    torch.testing.assert_close(b.kpos, on, atol=1e-6, rtol=0)
+    assert b.kpos.abs().max() > 0.3  # rotated and scaled, not all at the origin
 
 
 def test_the_positive_weight_restores_the_gradient_on_a_missed_keypoint():

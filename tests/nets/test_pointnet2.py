@@ -78,3 +78,16 @@ def test_ball_query_against_brute_force():
             assert got <= inside  # never a point outside the ball
             assert len(got) == min(k, len(inside))  # the k nearest inside, padding repeats
             assert idx[b, s, 0] == s  # the nearest point of a sampled centre is itself
+
+
+def test_offset_head_votes_per_point_and_keypoint_without_training_the_trunk():
+    torch.manual_seed(0)
+    cfg = NetConfig(in_features=3, sa=(SALayer(32, 0.1, 8, (16, 16)), SALayer(0, 0.0, 0, (32,))), fp=((32,), (16,)), head=16,
+                    position_votes=True, offset_scale=0.05)
+    net = KeypointNet(cfg)
+    out = net(torch.rand(2, 100, 3) * 0.5, torch.rand(2, 100, 3))
+    assert out.offset.shape == (2, 100, 5, 3)
+    out.offset.square().sum().backward()
+    # The head reads detached features: its loss moves the head and nothing upstream of it.
+    for name, p in net.named_parameters():
+        assert (p.grad is not None and p.grad.abs().sum() > 0) == name.startswith("offset."), name

@@ -85,3 +85,23 @@ def test_vote_axes_give_the_keypoint_frame_where_the_surface_turns_under_its_poi
     np.testing.assert_allclose(voted.poses[:, :3, 3], own.poses[:, :3, 3])  # positions do not depend on the axes
     with pytest.raises(KeypointError, match="votes"):
         decode(pts, prob, normal, direction, params.model_copy(update={"axes": "vote"}))
+
+
+def test_position_votes_place_a_keypoint_the_cloud_lacks():
+    """A hand hides the strip's end: the top points sit on the visible cloth 10 cm short of the
+    keypoint, and their votes (offsets to it) put it where it is."""
+    pts = _strip()
+    pts = pts[pts[:, 0] < 1.25]  # the last 15 cm hidden
+    hidden = np.array([1.35, 0.0, 0.0])
+    d = np.linalg.norm(pts - hidden, axis=1)
+    prob = np.tile(np.exp(-(d**2) / (2 * 0.037**2))[:, None], (1, 5))
+    normal = np.tile([0.0, 0.0, -1.0], (len(pts), 1))
+    direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    offsets = np.tile((hidden - pts)[:, None, :], (1, 5, 1))
+    top = decode(pts, prob, normal, direction, KeypointDecodeParams())
+    vote = decode(pts, prob, normal, direction, KeypointDecodeParams(position="vote"), offsets=offsets)
+    assert np.linalg.norm(top.poses[4, :3, 3] - hidden) > 0.1  # on the visible cloth
+    np.testing.assert_allclose(vote.poses[:, :3, 3], np.tile(hidden, (5, 1)), atol=1e-9)
+    np.testing.assert_allclose(vote.poses[:, :3, :3], top.poses[:, :3, :3])  # the axes do not change
+    with pytest.raises(KeypointError, match="position_votes"):
+        decode(pts, prob, normal, direction, KeypointDecodeParams(position="vote"))

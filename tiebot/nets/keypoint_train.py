@@ -28,6 +28,8 @@ def net_config(params: KeypointNetParams) -> NetConfig:
         fp=tuple(tuple(m) for m in params.fp),
         head=params.head,
         votes=params.votes,
+        position_votes=params.position_votes,
+        offset_scale=params.offset_scale,
     )
 
 
@@ -65,6 +67,7 @@ class Batch:
     x: torch.Tensor
     kz: torch.Tensor  # (B, 5, 3) each keypoint's z axis
     kx: torch.Tensor
+    kpos: torch.Tensor  # (B, 5, 3) m: each keypoint's position, augmented and centred as xyz
 
 
 def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng: np.random.Generator,
@@ -74,15 +77,18 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
     pts = pts - centre(pts)[:, None, :]
     z, x, col = clouds.z[idx].astype(np.float64), clouds.x[idx].astype(np.float64), clouds.colours[idx]
     kz, kx = clouds.poses[idx, :, :3, 2].astype(np.float64), clouds.poses[idx, :, :3, 0].astype(np.float64)
+    kpos = clouds.poses[idx, :, :3, 3].astype(np.float64) - centre(clouds.points[idx].astype(np.float64))[:, None, :]
     if params is not None:
         R = _rotations(rng, len(idx), params.rotate, params.tilt)
-        pts = np.einsum("bij,bnj->bni", R, pts) * rng.uniform(*params.scale, (len(idx), 1, 1))
+        s = rng.uniform(*params.scale, (len(idx), 1, 1))
+        pts = np.einsum("bij,bnj->bni", R, pts) * s
+        kpos = np.einsum("bij,bnj->bni", R, kpos) * s  # the point noise is per point: keypoints skip it
         pts += rng.normal(0.0, params.noise, pts.shape)
         z, x = np.einsum("bij,bnj->bni", R, z), np.einsum("bij,bnj->bni", R, x)
         kz, kx = np.einsum("bij,bnj->bni", R, kz), np.einsum("bij,bnj->bni", R, kx)
         col = np.clip(col * rng.uniform(1 - params.colour_jitter, 1 + params.colour_jitter, (len(idx), 1, 1)), 0, 1)
     t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
-    return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx))
+    return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx), t(kpos))
 
 
 def probability_loss(pred: torch.Tensor, label: torch.Tensor, positive_weight: float = 0.0) -> torch.Tensor:
@@ -101,8 +107,25 @@ def probability_loss(pred: torch.Tensor, label: torch.Tensor, positive_weight: f
     return err.sum(-1).mean()
 
 
-def losses(net: KeypointNet, b: Batch, direction_weight: float, positive_weight: float = 0.0) -> dict[str, torch.Tensor]:
-    """Probability L2 (:func:`probability_loss`) and the two L1 direction losses."""
+def offset_loss(offset: torch.Tensor, b: Batch, vote_width: float, scale: float) -> torch.Tensor:
+    """Smooth L1 (in units of ``scale`` m, beta 0.2) between each point's predicted offset
+    (B, N, 5, 3) to each keypoint and the true one, weighted by the wide label
+    ``q = p ** (1 / vote_width**2)``, i.e. exp(-d² / 2 (vote_width σ)²) on the same geodesic d.
+
+    Why the wide label: the votes are for keypoints the cloud may lack (a hand over the tip), so
+    points well along the tie must learn them too; far points (q -> 0) don't, since an offset
+    across a knot's layers is not something one point can see.
+    """
+    q = b.prob.clamp_min(1e-30) ** (1.0 / vote_width**2)
+    target = b.kpos[:, None, :, :] - b.xyz[:, :, None, :]
+    err = torch.nn.functional.smooth_l1_loss(offset / scale, target / scale, reduction="none", beta=0.2).sum(-1)
+    return (q * err).sum() / q.sum().clamp_min(1e-6)
+
+
+def losses(net: KeypointNet, b: Batch, direction_weight: float, positive_weight: float = 0.0,
+           offset_weight: float = 1.0, vote_width: float = 3.0) -> dict[str, torch.Tensor]:
+    """Probability L2 (:func:`probability_loss`), the two L1 direction losses, and where the net
+    has them, the axis-vote L1 and the position-vote :func:`offset_loss`."""
     out = net(b.xyz, b.feats)
     prob = probability_loss(out.prob, b.prob, positive_weight)
     z = (out.normal - b.z).abs().sum(-1).mean()
@@ -117,6 +140,10 @@ def losses(net: KeypointNet, b: Batch, direction_weight: float, positive_weight:
         vote = (w * err).sum() / w.sum().clamp_min(1e-6)
         total = total + direction_weight * vote
         terms["vote"] = vote
+    if out.offset is not None:
+        # The offset head reads detached features, so this term trains that head alone.
+        terms["offset"] = offset_loss(out.offset, b, vote_width, net.cfg.offset_scale)
+        total = total + offset_weight * terms["offset"]
     return {"total": total, **terms}
 
 
@@ -144,7 +171,8 @@ def train(net: KeypointNet, clouds, params: KeypointTrainParams, steps: int, see
     bar = tqdm(range(steps), desc=desc, leave=False)
     for k in bar:
         idx = rng.choice(len(clouds), min(params.batch, len(clouds)), replace=len(clouds) < params.batch)
-        loss = losses(net, make_batch(clouds, idx, params, rng, colour, device), params.direction_weight, params.positive_weight)
+        loss = losses(net, make_batch(clouds, idx, params, rng, colour, device), params.direction_weight,
+                      params.positive_weight, params.offset_weight, params.vote_width)
         opt.zero_grad()
         loss["total"].backward()
         opt.step()

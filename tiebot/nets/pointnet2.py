@@ -57,6 +57,12 @@ class NetConfig:
         votes: also a per-point, per-keypoint axes head (``vote_z``, ``vote_x``): each point
             predicts the z and x axes *of keypoint k* (not of itself), so points around a
             keypoint vote for one frame instead of averaging axes that turn under them.
+        position_votes: also a per-point, per-keypoint offset head (``offset``): each point
+            predicts where keypoint k is, relative to itself, so visible cloth can place a
+            keypoint that a hand hides. It reads the shared head layer *detached*: trained
+            through it, the votes turned the z axes (Table 3 z 15.4 -> 28.6 deg;
+            docs/keypoints.md, "Position votes").
+        offset_scale: the offset head's unit, m (a raw output of 1 is an offset this long).
     """
 
     in_features: int = 3
@@ -71,6 +77,8 @@ class NetConfig:
     fp: tuple[tuple[int, ...], ...] = ((256, 256), (256, 128), (128, 128), (128, 64))
     head: int = 64
     votes: bool = False
+    position_votes: bool = False
+    offset_scale: float = 0.05
 
     def __post_init__(self) -> None:
         if len(self.fp) != len(self.sa):
@@ -200,6 +208,7 @@ class KeypointOutput:
     direction: torch.Tensor
     vote_z: torch.Tensor | None = None  # (B, N, 5, 3) unit: keypoint k's z axis as point n sees it
     vote_x: torch.Tensor | None = None
+    offset: torch.Tensor | None = None  # (B, N, 5, 3) m: keypoint k's position minus point n's
 
 
 class KeypointNet(nn.Module):
@@ -228,6 +237,7 @@ class KeypointNet(nn.Module):
         self.normal = nn.Conv1d(cfg.head, 3, 1)
         self.direction = nn.Conv1d(cfg.head, 3, 1)
         self.votes = nn.Conv1d(cfg.head, NUM_KEYPOINTS * 6, 1) if cfg.votes else None
+        self.offset = nn.Conv1d(cfg.head, NUM_KEYPOINTS * 3, 1) if cfg.position_votes else None
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None = None) -> KeypointOutput:
         if (feats is None) != (self.cfg.in_features == 0) or (feats is not None and feats.shape[-1] != self.cfg.in_features):
@@ -246,9 +256,12 @@ class KeypointNet(nn.Module):
             v = self.votes(h).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 2, 3)
             v = F.normalize(v, dim=-1)
             vz, vx = v[..., 0, :], v[..., 1, :]
+        offset = None
+        if self.offset is not None:
+            offset = self.cfg.offset_scale * self.offset(h.detach()).transpose(1, 2).reshape(h.shape[0], h.shape[2], NUM_KEYPOINTS, 3)
         return KeypointOutput(
             prob=torch.sigmoid(self.prob(h)).transpose(1, 2),
             normal=F.normalize(self.normal(h), dim=1).transpose(1, 2),
             direction=F.normalize(self.direction(h), dim=1).transpose(1, 2),
-            vote_z=vz, vote_x=vx,
+            vote_z=vz, vote_x=vx, offset=offset,
         )

@@ -37,7 +37,8 @@ class Keypoints:
 
 
 def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: np.ndarray,
-           params: KeypointDecodeParams, votes: tuple[np.ndarray, np.ndarray] | None = None) -> Keypoints:
+           params: KeypointDecodeParams, votes: tuple[np.ndarray, np.ndarray] | None = None,
+           offsets: np.ndarray | None = None) -> Keypoints:
     """Keypoint poses from per-point predictions.
 
     Args:
@@ -46,11 +47,16 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         normal, direction: (N, 3) predicted z and x axes.
         votes: (N, K, 3) twice, each point's prediction of keypoint k's z and x axes (the
             vote head); needed by ``axes: vote``.
+        offsets: (N, K, 3) m, each point's prediction of keypoint k's position minus its own
+            (the position-vote head); needed by ``position: vote``, where the keypoint is the
+            weighted mean of the top share's votes instead of the top share's own positions.
     """
     n, k = prob.shape
     top = max(1, int(round(params.top_share * n)))
     if params.axes == "vote" and votes is None:
         raise KeypointError("decode axes 'vote' needs a detector trained with keypoints.net.votes")
+    if params.position == "vote" and offsets is None:
+        raise KeypointError("decode position 'vote' needs a detector trained with keypoints.net.position_votes")
     tree = cKDTree(points) if params.axes == "ball" else None
     poses = np.tile(np.eye(4), (k, 1, 1))
     scores = np.zeros(k)
@@ -58,7 +64,9 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         idx = np.argpartition(-prob[:, j], top - 1)[:top]
         w = prob[idx, j].astype(np.float64)
         w = w / w.sum() if w.sum() > 0 else np.full(top, 1.0 / top)
-        p = w @ points[idx]
+        # Votes let the cloth beside a hidden keypoint place it; the top points alone can only
+        # put it on visible cloth (docs/keypoints.md, "Position votes").
+        p = w @ (points[idx] + offsets[idx, j]) if params.position == "vote" else w @ points[idx]
         if params.axes in ("top", "vote"):
             # The top points are the ones geodesically near the keypoint; a ball around p also
             # takes points of other layers of a knot (docs/keypoints.md, "What limits it").
@@ -132,5 +140,7 @@ class KeypointDetector:
         if out.vote_z is not None:
             arr["vote_z"], arr["vote_x"] = (getattr(out, k)[0].cpu().numpy().astype(np.float64) for k in ("vote_z", "vote_x"))
             votes = (arr["vote_z"], arr["vote_x"])
-        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes)
+        if out.offset is not None:
+            arr["offset"] = out.offset[0].cpu().numpy().astype(np.float64)
+        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes, arr.get("offset"))
         return kp, {"points": pts, **arr}
