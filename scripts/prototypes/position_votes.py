@@ -34,6 +34,10 @@ position, top 5 % -> votes (pvote5), seeds 0 / 1 / 2: 0.0377 -> 0.0331, 0.0328 -
 0.0264 -> 0.0230 m (hidden keypoints 25-44 % lower, in view unchanged); but z against the
 pipeline's training on the same batches: seed 0 15.4 -> 28.6 deg, seed 2 50.4 -> 66.7 deg;
 ``--own-layer`` (seed 0) 0.0403 -> 0.0361 m, z 21.9 deg. Not adopted.
+``--detach`` (2026-12-18; the trunk trains as the pipeline's, one thread): seeds 0 / 1 top 5 % ->
+pvote5 0.0403 -> 0.0366, 0.0253 -> 0.0219 m, z and x unchanged: adopted as
+``keypoints.net.position_votes`` (the pipeline's own offset head; this script keeps its own,
+``poffset``, and turns the pipeline's off). ``--wide-axes`` did not help z (seed 0 21.4 -> 55-60 deg).
 """
 from __future__ import annotations
 
