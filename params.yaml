@@ -132,7 +132,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     fp: [[256, 256], [256, 128], [128, 128], [128, 64]]
     head: 64
     votes: true         # also every point's vote for each keypoint's z and x axes (decode axes: vote; docs/keypoints.md, "Axes by votes")
-    position_votes: true  # also every point's offset to each keypoint, on detached features (decode position: vote; docs/keypoints.md, "Position votes")
+    position_votes: true  # also every point's offset to each keypoint, on detached features: trains that head alone, so decode.position is a decode-only switch on the pipeline's own checkpoints (docs/keypoints.md, "Position votes")
     offset_scale: 0.05  # m: the offset head's unit
   data:                 # shapes simulated near a mesh (tiebot/real2sim/keypoint_data.py)
     shapes: 16
@@ -173,7 +173,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     vote_width: 3.0     # offsets learnt by points within about 3 sigma (11 cm) along the tie: label weight p**(1/9)
   decode:
     top_share: 0.05
-    position: vote      # vote: the top share's votes for the keypoint's position (paired, same trunks, Table 3 Iterative seeds 0 / 1: 0.0403 -> 0.0366, 0.0253 -> 0.0219 m; the hidden tips); top: the top share's own positions (the paper)
+    position: top       # top: the top share's own positions (the paper). vote: the top share's votes (net.position_votes); on the pipeline's own checkpoints (seed 0, 2 threads) Table 3 Iterative 0.0392 -> 0.0400 m, in view 0.0246 -> 0.0299, RS 0.0835 -> 0.1027, Initial 0.0989 -> 0.1368, tie1 0.2249 -> 0.2556: only hidden tips gain (docs/keypoints.md, "Position votes")
     axes: vote          # vote: the top share's votes for the keypoint's own axes (paired, same checkpoints, Table 3 Iterative z / x: seed 0 24.6 / 31.8 -> 18.9 / 15.6 deg, seed 1 24.4 / 34.1 -> 13.3 / 12.9); top: the top share's own axes, weighted by p**axis_power; ball: every point within axis_radius (the 3 cm ball: Table 3 z / x 22.9 / 27.9 deg, top p**16: 19.6 / 22.7, same checkpoints)
     axis_power: 16
     axis_radius: 0.03
