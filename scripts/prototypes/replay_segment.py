@@ -181,6 +181,7 @@ def main() -> None:
     ap.add_argument("--share", type=float, default=0.3)
     ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
     ap.add_argument("--max-turn", type=float, default=0.5, help="hand_rigid: rad; a larger turn of a hand between frames is taken as none")
+    ap.add_argument("--ransac", type=float, default=0.0, help="hand_rigid: m; > 0 fits each hand's motion by RANSAC (Open3D) with this inlier distance")
     ap.add_argument("--near-only", action="store_true", help="hand_rigid: fit each hand's motion to its points within motion_radius of a held vertex")
     ap.add_argument("--knn", type=int, default=10, help="hand_knn: hand points a far held vertex follows")
     ap.add_argument("--relax-steps", type=int, default=10, help="relax: simulator steps after every pin is let go")
@@ -457,7 +458,11 @@ def main() -> None:
                 if not pts.any():
                     pts = lab == c
                 c0, c1 = p0[pts].mean(axis=0), p1[pts].mean(axis=0)
-                if pts.sum() >= 3:
+                if pts.sum() >= 3 and a.ransac:
+                    rot, c0, c1 = _ransac_turn(p0[pts], p1[pts], a.ransac)
+                    if rot.magnitude() > a.max_turn:
+                        rot, c0, c1 = _R.identity(), p0[pts].mean(axis=0), p1[pts].mean(axis=0)
+                elif pts.sum() >= 3:
                     rot, _ = _R.align_vectors(p1[pts] - c1, p0[pts] - c0)
                     if rot.magnitude() > a.max_turn:  # a turn this large between frames is flow noise
                         rot = _R.identity()
@@ -467,6 +472,23 @@ def main() -> None:
                 out[sel] = rot.apply(mesh[held][sel] - c0) + c1
             fs["drops"].append((fs["frame"].index, len(np.unique(owner)), int(len(held))))
             return held, out
+
+        def _ransac_turn(p0, p1, inlier):
+            """The hand's rigid motion by RANSAC over its flow pairs (Open3D), refitted by Kabsch
+            on the inliers (within ``inlier`` m): flow outliers (fingers over cloth, depth
+            edges) turn a plain Kabsch fit. Returns (rotation, centre at t-1, centre at t)."""
+            import open3d as o3d
+
+            src, dst = (o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p)) for p in (p0, p1))
+            corres = o3d.utility.Vector2iVector(np.repeat(np.arange(len(p0), dtype=np.int32)[:, None], 2, axis=1))
+            o3d.utility.random.seed(int(cfg.seed))
+            res = o3d.pipelines.registration.registration_ransac_based_on_correspondence(
+                src, dst, corres, inlier, o3d.pipelines.registration.TransformationEstimationPointToPoint(False), 3, [],
+                o3d.pipelines.registration.RANSACConvergenceCriteria(2000, 0.999))
+            inl = np.asarray(res.correspondence_set, np.int64)[:, 0] if len(res.correspondence_set) >= 3 else np.arange(len(p0))
+            c0, c1 = p0[inl].mean(axis=0), p1[inl].mean(axis=0)
+            rot, _ = _R.align_vectors(p1[inl] - c1, p0[inl] - c0)
+            return rot, c0, c1
 
         hfm.hand_grasp = hand_grasp
     elif a.variant == "hand_knn":
