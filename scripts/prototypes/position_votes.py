@@ -32,7 +32,7 @@ and ``test.npz``, so it runs on the device machine (which lacks warp and fpsampl
 Measured 2026-12-17 (this 2-core box, CPU, ~25 min a run; docs/keypoints.md, "Position votes"):
 position, top 5 % -> votes (pvote5), seeds 0 / 1 / 2: 0.0377 -> 0.0331, 0.0328 -> 0.0244,
 0.0264 -> 0.0230 m (hidden keypoints 25-44 % lower, in view unchanged); but z against the
-pipeline's training on the same batches: seed 0 15.4 -> 28.6 deg, seed 2 50.4 -> 66.7 deg;
+pipeline's training on the same batches: seed 0 15.4 -> 28.6 deg (15.4 is the 2-thread pipeline; the 1-thread baseline is 21.4), seed 2 50.4 -> 66.7 deg;
 ``--own-layer`` (seed 0) 0.0403 -> 0.0361 m, z 21.9 deg. Not adopted.
 ``--detach`` (2026-12-18; the trunk trains as the pipeline's, one thread): seeds 0 / 1 top 5 % ->
 pvote5 0.0403 -> 0.0366, 0.0253 -> 0.0219 m, z and x unchanged: adopted as
