@@ -118,6 +118,7 @@ stages:
       - tiebot/io
       - tiebot/nets
       - tiebot/perception/keypoints.py
+      - tiebot/perception/keypoint_ruler.py
       - tiebot/perception/segment.py
       - tiebot/real2sim/keypoint_data.py
       - tiebot/real2sim/keypoint_retrain.py
@@ -155,6 +156,7 @@ stages:
       - tiebot/io
       - tiebot/nets
       - tiebot/perception/keypoints.py
+      - tiebot/perception/keypoint_ruler.py
       - tiebot/perception/segment.py
       - tiebot/real2sim/keypoint_data.py
       - tiebot/real2sim/keypoint_retrain.py
@@ -229,6 +231,7 @@ stages:
         - tiebot/perception/flow.py
         - tiebot/perception/hand.py
         - tiebot/perception/keypoints.py
+        - tiebot/perception/keypoint_ruler.py
         - tiebot/real2sim/hfm.py
         - tiebot/real2sim/keypoint_data.py
         - tiebot/real2sim/keypoint_retrain.py
@@ -267,6 +270,7 @@ stages:
       - tiebot/nets
       - tiebot/perception/hand.py
       - tiebot/perception/keypoints.py
+      - tiebot/perception/keypoint_ruler.py
       - tiebot/real2sim/align.py
       - tiebot/real2sim/hfm.py
       - tiebot/stages/mesh_align.py

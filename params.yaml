@@ -155,6 +155,8 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     occlude_share: 0.5    # clouds in which a rendered hand holds each control, as in the demo (a 4.5 cm hole before; docs/keypoints.md)
     occluder: hand
     side_swap: 0.5      # views with the tie turned over (front/back swapped): z must follow colour
+    hide_share: 0.0     # views with one span of the tie (hide_length of u) cut away; 1.0 on frame 20's retrain (450 steps): its demo cloud 0.0369 -> 0.0398 m, a clean render with u > 0.85 cut 0.082 -> 0.112: no help (docs/keypoints.md, "Hidden extent")
+    hide_length: [0.1, 0.3]
     workers: 2
   train:
     lr: 0.003           # the paper's 1e-4 needs its 80 epochs (paper profile); 400 CPU steps need more
@@ -169,11 +171,15 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     rotate: 0.3         # rad about the vertical: shapes near the estimate keep its pose
     tilt: 0.05
     colour_jitter: 0.2
+    shift: 0.0          # m: horizontal translation of the centred cloud; 0.04 on frame 20's retrain: the cut render 0.082 -> 0.092 m, no help
     offset_weight: 1.0  # the position-vote offset loss (it trains only the offset head: detached)
     vote_width: 3.0     # offsets learnt by points within about 3 sigma (11 cm) along the tie: label weight p**(1/9)
   decode:
     top_share: 0.05
-    position: top       # top: the top share's own positions (the paper). vote: the top share's votes (net.position_votes); on the pipeline's own checkpoints (seed 0, 2 threads) Table 3 Iterative 0.0392 -> 0.0400 m, in view 0.0246 -> 0.0299, RS 0.0835 -> 0.1027, Initial 0.0989 -> 0.1368, tie1 0.2249 -> 0.2556: only hidden tips gain (docs/keypoints.md, "Position votes")
+    position: ruler     # ruler: keypoints 1-4 among the top points at their arc length from the decoded wide tip, along the cloud (the net slides them towards the wide tip where a hand hides the narrow end). Same checkpoints (9fc353f), top -> ruler: Table 3 Iterative 0.0392 -> 0.0271 m, RS 0.0835 -> 0.0467, Initial 0.0989 -> 0.0516; the initial detector over every 4th frame: knot 0.095 -> 0.069, ring_lift 0.123 -> 0.095, fold 0.162 -> 0.146, flip 0.034 -> 0.025 (docs/keypoints.md, "Hidden extent"). top: the paper's; vote: the offset head's votes
+    ruler_tau: 0.02     # m: tolerance on the arc length (0.01: 0.0292 m; 0.02: 0.0271, 16 neighbours)
+    ruler_edge: 0.03    # m: the cloud graph's longest edge (0.02-0.05: within 1 mm)
+    ruler_neighbours: 16  # edges per point (8: 0.0293 m; 16: 0.0271; 24: 0.0271)
     axes: vote          # vote: the top share's votes for the keypoint's own axes (paired, same checkpoints, Table 3 Iterative z / x: seed 0 24.6 / 31.8 -> 18.9 / 15.6 deg, seed 1 24.4 / 34.1 -> 13.3 / 12.9); top: the top share's own axes, weighted by p**axis_power; ball: every point within axis_radius (the 3 cm ball: Table 3 z / x 22.9 / 27.9 deg, top p**16: 19.6 / 22.7, same checkpoints)
     axis_power: 16
     axis_radius: 0.03

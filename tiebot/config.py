@@ -269,7 +269,17 @@ class KeypointDataParams(_Strict):
     occlude_share: float = Field(0.5, ge=0, le=1, description="share of clouds in which an occluder holds each control")
     occluder: Literal["hand", "gripper"] = Field("hand", description="what holds the controls there (the demo's hand: tiebot.render.rgbd.Occluder)")
     side_swap: float = Field(0.5, ge=0, le=1, description="share of views with the sides swapped (the tie turned over about its midline)")
+    hide_share: float = Field(0.0, ge=0, le=1, description="share of views with one span of the tie (along u) cut from the cloud, "
+                              "as a hand or a layer hides it: the keypoints must not follow the visible extent")
+    hide_length: tuple[float, float] = Field((0.05, 0.3), description="the hidden span's length, a share of the tie's length (u), drawn uniformly")
     workers: int = Field(2, ge=1, description="simulation processes")
+
+    @model_validator(mode="after")
+    def _check(self) -> KeypointDataParams:
+        lo, hi = self.hide_length
+        if not 0 < lo <= hi < 1:
+            raise ValueError(f"hide_length must be two shares 0 < low <= high < 1, got {list(self.hide_length)}")
+        return self
 
 
 class KeypointTrainParams(_Strict):
@@ -288,6 +298,9 @@ class KeypointTrainParams(_Strict):
     rotate: float = Field(0.3, ge=0, description="augmentation: largest turn about the vertical, rad")
     tilt: float = Field(0.05, ge=0, description="augmentation: largest tilt, rad")
     colour_jitter: float = Field(0.2, ge=0, description="augmentation: brightness change, share")
+    shift: float = Field(0.0, ge=0, description="augmentation: horizontal translation of the centred cloud, "
+                         "Gaussian std, m: the centroid moves with what a hand hides, and a net that reads "
+                         "keypoints off centred coordinates moves them with it")
     offset_weight: float = Field(1.0, ge=0, description="weight of the position-vote offset loss (net.position_votes)")
     vote_width: float = Field(3.0, gt=0, description="position votes are learnt by points within about this many "
                               "label widths σ of a keypoint (the loss weight p**(1/vote_width²))")
@@ -297,9 +310,14 @@ class KeypointDecodeParams(_Strict):
     """Inference decoding (paper appendix): top share per keypoint, weighted mean, neighbour axes."""
 
     top_share: float = Field(0.05, gt=0, le=1)
-    position: Literal["top", "vote"] = Field(
+    position: Literal["top", "vote", "ruler"] = Field(
         "top", description="top: the weighted mean of the top share's points (the paper); vote: the weighted mean of "
-                           "the positions those points vote for (needs keypoints.net.position_votes)")
+                           "the positions those points vote for (needs keypoints.net.position_votes); ruler: keypoints "
+                           "1-4 among the points at their arc length from the decoded wide tip, along the cloud "
+                           "(tiebot/perception/keypoint_ruler.py)")
+    ruler_tau: float = Field(0.02, gt=0, description="position ruler: tolerance on a keypoint's arc length, m")
+    ruler_edge: float = Field(0.03, gt=0, description="position ruler: the cloud graph's longest edge, m")
+    ruler_neighbours: int = Field(16, ge=1, description="position ruler: the cloud graph's edges per point")
     axes: Literal["top", "ball", "vote"] = Field(
         "top", description="top: the axes average the top share's predictions, weighted by p**axis_power; "
                            "ball: they average every prediction within axis_radius of the keypoint")

@@ -30,15 +30,11 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from tiebot.cloth.keypoint_frames import orthonormal_frame
-from tiebot.cloth.template import load_template
 from tiebot.config import load
-from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
-from tiebot.eval.truth import demo_template
-from tiebot.io.recording import read_recording
+from tiebot.eval.keypoints import pose_errors
 from tiebot.nets.keypoint_train import centre, load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector, sample_cloud
-from tiebot.stages.keypoint_table import test_frames, visible_keypoints
-from tiebot.stages.keypoints import frame_cloud
+from tiebot.stages.keypoint_table import load_test_set
 
 
 class _Resampled(KeypointDetector):
@@ -77,17 +73,13 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("/tmp/decode_tta.csv"))
     a = ap.parse_args()
     cfg = load("params.yaml")
-    ev = cfg.keypoints.eval
-    tpl = load_template(Path("data/templates/tie.ply"))
-    truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
-    ttpl = demo_template(cfg, truth)
+    test = load_test_set(cfg)
     yaws = np.linspace(-a.yaw, a.yaw, a.k)
     rows = []
-    for t in test_frames(len(truth), ev.frames):
-        pts, col = frame_cloud(seg, t)
+    for t in test.frames:
+        pts, col = test.clouds[t]
         pts = np.asarray(pts, np.float64)
-        true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
-        seen = visible_keypoints(pts, true)
+        true, seen = test.truths[t], test.seen[t]
         net, params, _ = load_checkpoint(a.models / f"iterative_{t:04d}.pt")
         dec = cfg.keypoints.decode
         single = decode_once(net, params, dec, pts, col, 0.0, None)

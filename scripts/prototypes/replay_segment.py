@@ -106,7 +106,11 @@ Variants:
         near-only with the turn ring_lift-0 0.0146, knot-2 0.0217, fold-0 0.0930; near-only
         translation ring_lift-0 0.0151, knot-2 0.0242, fold-0 0.0694, flip-0 0.0121. Translation
         only adopted as ``hand.motion: hand`` (166a1e3); with it this variant and --max-turn 0
-        reproduce the pipeline (ring_lift-0 0.0115).
+        reproduce the pipeline (ring_lift-0 0.0115). ``--ransac 0.01`` (each hand's turn by
+        Open3D's correspondence RANSAC, then Kabsch on its inliers), measured 2026-12-18 (Ours,
+        9fc353f's stored starts, stored -> variant, m): knot-2 0.0245 -> 0.0229, fold-0 0.0639 ->
+        0.0606, ring_lift-0 0.0115 -> 0.0118, flip-0 0.0099 -> 0.0107: two up, two down, inside
+        the perturbation spread; not adopted.
     hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
         nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
         0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.

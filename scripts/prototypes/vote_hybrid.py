@@ -10,36 +10,25 @@ Measured 2026-12-18 (9fc353f's checkpoints, seed 0): top 0.0392, vote 0.0400 m; 
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from tiebot.cloth.template import load_template
 from tiebot.config import load
-from tiebot.eval.keypoints import true_keypoint_poses
-from tiebot.eval.truth import demo_template
-from tiebot.io.recording import read_recording
 from tiebot.nets.keypoint_train import load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
-from tiebot.stages.keypoint_table import test_frames, visible_keypoints
-from tiebot.stages.keypoints import frame_cloud
+from tiebot.stages.keypoint_table import load_test_set
 
 
 def main() -> None:
     cfg = load("params.yaml")
-    ev = cfg.keypoints.eval
-    tpl = load_template(Path("data/templates/tie.ply"))
-    truth, seg = read_recording(f"data/demo/{ev.case}.mcap"), read_recording(f"data/segment/{ev.case}.mcap")
-    ttpl = demo_template(cfg, truth)
+    test = load_test_set(cfg)
     rows = []
-    for t in test_frames(len(truth), ev.frames):
+    for t in test.frames:
         net, params, _ = load_checkpoint(f"models/keypoints/table3/iterative_{t:04d}.pt")
-        pts, col = frame_cloud(seg, t)
+        pts, col = test.clouds[t]
         pts = np.asarray(pts, np.float64)
-        true = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], tpl.uv[tpl.keypoints])
-        seen = visible_keypoints(pts, true)
+        true, seen = test.truths[t], test.seen[t]
         for pos in ("top", "vote"):
             det = KeypointDetector(net, params, cfg.keypoints.decode.model_copy(update={"position": pos}), seed=cfg.seed)
             kp, _ = det.predict(pts, col)

@@ -139,3 +139,13 @@ def test_template_file_errors(tmp_path):
     junk.write_bytes(b"hello")
     with pytest.raises(MeshFileError, match="junk.ply"):
         load_template(junk)
+
+
+def test_keypoint_arclength_follows_the_fractions(tie):
+    """The keypoints' arc lengths along the rest midline, which the ruler decoding measures
+    against: the configured fractions of the midline's length, to within one row."""
+    arc = tie.keypoint_arclength()
+    length = tie.midline_arclength()[-1]
+    row = length / (tie.rows - 1)
+    np.testing.assert_allclose(arc, np.asarray(TieConfig().keypoint_fractions) * length, atol=row)
+    assert (np.diff(arc) > 0).all()

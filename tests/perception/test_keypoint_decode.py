@@ -105,3 +105,48 @@ def test_position_votes_place_a_keypoint_the_cloud_lacks():
     np.testing.assert_allclose(vote.poses[:, :3, :3], top.poses[:, :3, :3])  # the axes do not change
     with pytest.raises(KeypointError, match="position_votes"):
         decode(pts, prob, normal, direction, KeypointDecodeParams(position="vote"))
+
+
+
+def test_ruler_puts_keypoints_at_their_arc_length_when_the_field_slides_along_the_tie():
+    """Where a hand hides the narrow end the detector slides keypoints 1-4 towards the wide tip
+    (docs/keypoints.md, "Hidden extent"): here the same field shifted 5 cm along the strip. The
+    ruler measures each keypoint's arc length from the wide tip along the cloud and puts it back;
+    the paper's decoding keeps the shift. Without the arc lengths it fails clearly."""
+    pts = _strip()
+    arc = np.array([0.05, 0.35, 0.7, 1.05, 1.35])
+    true = np.c_[arc, np.zeros((5, 2))]
+    shift = np.array([0.0, 0.05, 0.05, 0.05, 0.05])
+    prob = np.exp(-((pts[:, :1] - (arc - shift)[None]) ** 2) / (2 * 0.037**2))
+    normal = np.tile([0.0, 0.0, -1.0], (len(pts), 1))
+    direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    top = decode(pts, prob, normal, direction, KeypointDecodeParams())
+    ruler = decode(pts, prob, normal, direction, KeypointDecodeParams(position="ruler"), arc=arc)
+    err_top = np.linalg.norm(top.poses[:, :3, 3] - true, axis=1)
+    err_ruler = np.linalg.norm(ruler.poses[:, :3, 3] - true, axis=1)
+    assert (err_top[1:] > 0.045).all() and err_top[0] < 0.004
+    # The weight is p times a Gaussian of width ruler_tau about the arc length: the product of two
+    # Gaussians, so what is left of the shift is about tau^2 / (tau^2 + sigma^2) of it.
+    assert (err_ruler[1:] < 0.4 * err_top[1:]).all() and err_ruler.max() < 0.02, err_ruler
+    # A sharper ruler keeps less (0.34 cm of 5), plus a few mm: points across the width are
+    # farther from the tip by the graph's paths than their arc length.
+    sharp = decode(pts, prob, normal, direction, KeypointDecodeParams(position="ruler", ruler_tau=0.01), arc=arc)
+    assert np.linalg.norm(sharp.poses[:, :3, 3] - true, axis=1).max() < 0.01
+    np.testing.assert_allclose(ruler.poses[:, :3, :3], top.poses[:, :3, :3])  # the axes as decoded
+    with pytest.raises(KeypointError, match="arc lengths"):
+        decode(pts, prob, normal, direction, KeypointDecodeParams(position="ruler"))
+
+
+def test_ruler_leaves_a_keypoint_beyond_a_gap_as_decoded():
+    """A keypoint the cloud cannot reach without crossing a gap longer than ``ruler_edge`` (a
+    hidden span) keeps the paper's decoding; those before the gap are placed."""
+    pts = _strip()
+    pts = pts[(pts[:, 0] < 0.9) | (pts[:, 0] > 1.0)]
+    arc = np.array([0.05, 0.35, 0.7, 1.05, 1.35])
+    prob = np.exp(-((pts[:, :1] - (arc - [0.0, 0.03, 0.03, 0.03, 0.03])[None]) ** 2) / (2 * 0.037**2))
+    normal = np.tile([0.0, 0.0, -1.0], (len(pts), 1))
+    direction = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    top = decode(pts, prob, normal, direction, KeypointDecodeParams())
+    ruler = decode(pts, prob, normal, direction, KeypointDecodeParams(position="ruler", ruler_tau=0.01), arc=arc)
+    np.testing.assert_allclose(ruler.poses[3:, :3, 3], top.poses[3:, :3, 3])
+    np.testing.assert_allclose(ruler.poses[1:3, :3, 3], np.c_[arc[1:3], np.zeros((2, 2))], atol=0.01)

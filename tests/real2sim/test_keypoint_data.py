@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from tiebot.cloth.keypoint_frames import point_labels
 from tiebot.cloth.template import make_tie
 from tiebot.cloth.topology import count_self_intersections
 from tiebot.config import Config, KeypointDataParams
-from tiebot.real2sim.keypoint_data import ShapeMaker, Shapes, render_clouds
+from tiebot.real2sim.keypoint_data import ShapeMaker, Shapes, hide_span, render_clouds
 from tiebot.render.camera import PinholeCamera
 
 PARAMS = KeypointDataParams(shapes=2, views=2, hold_steps=20, release_steps=20, release_share=0.5, workers=1, move=0.08, lift=0.06)
@@ -83,3 +84,41 @@ def test_a_rendered_hand_hides_the_held_control(made):
         near[share] = int((np.linalg.norm(clouds.points[0, :, :2] - start[k, :2], axis=1) < 0.02).sum())
         assert clouds.prob.max() > 0.5
     assert near[0.0] >= 3 and near[1.0] == 0
+
+
+def test_a_hidden_span_leaves_no_points_of_it_and_keeps_the_labels_of_the_whole_mesh(made):
+    """With ``hide_share`` 1 each view loses one span of the tie along u: no point of that span
+    is left, and the remaining points keep the labels of the whole mesh (a keypoint in the gap
+    keeps its pose; the points beside it still say how far it is)."""
+    cfg, tpl, start, *_ = made
+    flat = Shapes(start[None].astype(np.float32), np.full((1, 1, 3), np.nan, np.float32))
+    cam = PinholeCamera.from_config(cfg.camera)
+    base = PARAMS.model_copy(update={"views": 1, "side_swap": 0.0, "occlude_share": 0.0})
+    whole = render_clouds(tpl, flat, cam, base, 256, cfg.render, seed=3)
+    cut = render_clouds(tpl, flat, cam, base.model_copy(update={"hide_share": 1.0, "hide_length": (0.2, 0.2)}), 256, cfg.render, seed=3)
+    u_of = lambda pts: tpl.uv[np.linalg.norm(pts[:, None] - start[None], axis=-1).argmin(1), 0]  # noqa: E731
+    u_whole, u_cut = u_of(whole.points[0]), u_of(cut.points[0])
+    assert np.ptp(u_whole) > 0.95
+    # One gap of 0.2 in u (or a tip cut by up to 0.2) that the whole cloud has no gap at.
+    gaps = np.diff(np.r_[0.0, np.sort(u_cut), 1.0])
+    assert gaps.max() > 0.15 and np.diff(np.r_[0.0, np.sort(u_whole), 1.0]).max() < 0.05
+    np.testing.assert_allclose(cut.poses, whole.poses)
+    # Labels are the whole mesh's geodesics at the points left (not those of a cut mesh).
+    prob, _, _ = point_labels(start, tpl.faces, tpl.uv, tpl.keypoints, cut.points[0].astype(np.float64), PARAMS.sigma)
+    np.testing.assert_allclose(cut.prob[0], prob, atol=1e-5)
+
+
+def test_hide_span_keeps_a_cloud_that_would_get_too_small():
+    rng = np.random.default_rng(0)
+    verts = np.c_[np.linspace(0.0, 1.45, 80), np.zeros((80, 2))]
+    u = np.linspace(0.0, 1.0, 80)
+    pts = np.c_[rng.uniform(0.0, 1.45, 500), np.zeros((500, 2))]
+    kept, _ = hide_span(pts, pts, verts, u, (0.2, 0.2), 10, np.random.default_rng(1))
+    assert 300 < len(kept) < 450  # a fifth of the tie, or less at a tip
+    same, _ = hide_span(pts, pts, verts, u, (0.2, 0.2), 480, np.random.default_rng(1))
+    assert len(same) == 500
+
+
+def test_hide_length_is_checked():
+    with pytest.raises(ValueError, match="hide_length"):
+        KeypointDataParams(hide_length=(0.3, 0.1))

@@ -144,6 +144,14 @@ class ClothTemplate:
         p = (self.vertices if positions is None else positions)[self.midline]
         return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
 
+    def keypoint_arclength(self) -> np.ndarray:
+        """(K,) m: each keypoint's arc length along the rest midline from u = 0."""
+        where = {int(v): i for i, v in enumerate(self.midline)}
+        missing = [int(k) for k in self.keypoints if int(k) not in where]
+        if missing:
+            raise ValueError(f"keypoint vertices {missing} are not on the midline")
+        return self.midline_arclength()[[where[int(k)] for k in self.keypoints]]
+
     def boundary_loop(self) -> np.ndarray:
         """Border vertex indices in order, counter-clockwise seen from +z, starting at vertex 0."""
         r, c = self.rows, self.cols

@@ -74,10 +74,11 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
                colour: bool, device: torch.device) -> Batch:
     """A batch of clouds ``idx`` of a :class:`~tiebot.real2sim.keypoint_data.CloudSet`, augmented when ``params``."""
     pts = clouds.points[idx].astype(np.float64)
-    pts = pts - centre(pts)[:, None, :]
+    c = centre(pts)[:, None, :]
+    pts = pts - c
     z, x, col = clouds.z[idx].astype(np.float64), clouds.x[idx].astype(np.float64), clouds.colours[idx]
     kz, kx = clouds.poses[idx, :, :3, 2].astype(np.float64), clouds.poses[idx, :, :3, 0].astype(np.float64)
-    kpos = clouds.poses[idx, :, :3, 3].astype(np.float64) - centre(clouds.points[idx].astype(np.float64))[:, None, :]
+    kpos = clouds.poses[idx, :, :3, 3].astype(np.float64) - c
     if params is not None:
         R = _rotations(rng, len(idx), params.rotate, params.tilt)
         s = rng.uniform(*params.scale, (len(idx), 1, 1))
@@ -87,6 +88,11 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
         z, x = np.einsum("bij,bnj->bni", R, z), np.einsum("bij,bnj->bni", R, x)
         kz, kx = np.einsum("bij,bnj->bni", R, kz), np.einsum("bij,bnj->bni", R, kx)
         col = np.clip(col * rng.uniform(1 - params.colour_jitter, 1 + params.colour_jitter, (len(idx), 1, 1)), 0, 1)
+        if params.shift:
+            # Drawn last, and only when on, so that shift 0 trains bit for bit as before.
+            move = np.zeros((len(idx), 1, 3))
+            move[..., :2] = rng.normal(0.0, params.shift, (len(idx), 1, 2))
+            pts, kpos = pts + move, kpos + move
     t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
     return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx), t(kpos))
 

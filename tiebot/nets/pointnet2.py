@@ -60,7 +60,7 @@ class NetConfig:
         position_votes: also a per-point, per-keypoint offset head (``offset``): each point
             predicts where keypoint k is, relative to itself, so visible cloth can place a
             keypoint that a hand hides. It reads the shared head layer *detached*: trained
-            through it, the votes turned the z axes (Table 3 z 15.4 -> 28.6 deg;
+            through it, the votes turned the z axes (seed 0, one torch thread, z 21.4 -> 28.6 deg;
             docs/keypoints.md, "Position votes").
         offset_scale: the offset head's unit, m (a raw output of 1 is an offset this long).
     """

@@ -21,6 +21,7 @@ from tiebot.cloth.keypoint_frames import orthonormal_frame
 from tiebot.config import KeypointDecodeParams, KeypointNetParams
 from tiebot.nets.keypoint_train import centre
 from tiebot.nets.pointnet2 import KeypointNet
+from tiebot.perception.keypoint_ruler import ruler_positions
 
 
 class KeypointError(ValueError):
@@ -38,7 +39,7 @@ class Keypoints:
 
 def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: np.ndarray,
            params: KeypointDecodeParams, votes: tuple[np.ndarray, np.ndarray] | None = None,
-           offsets: np.ndarray | None = None) -> Keypoints:
+           offsets: np.ndarray | None = None, arc: np.ndarray | None = None) -> Keypoints:
     """Keypoint poses from per-point predictions.
 
     Args:
@@ -50,6 +51,8 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         offsets: (N, K, 3) m, each point's prediction of keypoint k's position minus its own
             (the position-vote head); needed by ``position: vote``, where the keypoint is the
             weighted mean of the top share's votes instead of the top share's own positions.
+        arc: (K,) m, the keypoints' arc lengths along the template's midline; needed by
+            ``position: ruler`` (:mod:`tiebot.perception.keypoint_ruler`).
     """
     n, k = prob.shape
     top = max(1, int(round(params.top_share * n)))
@@ -57,6 +60,8 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         raise KeypointError("decode axes 'vote' needs a detector trained with keypoints.net.votes")
     if params.position == "vote" and offsets is None:
         raise KeypointError("decode position 'vote' needs a detector trained with keypoints.net.position_votes")
+    if params.position == "ruler" and (arc is None or len(arc) != k):
+        raise KeypointError(f"decode position 'ruler' needs the template's {k} keypoint arc lengths (KeypointDetector keypoint_arc)")
     tree = cKDTree(points) if params.axes == "ball" else None
     poses = np.tile(np.eye(4), (k, 1, 1))
     scores = np.zeros(k)
@@ -80,6 +85,9 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         poses[j, :3, :3] = orthonormal_frame(z, x)
         poses[j, :3, 3] = p
         scores[j] = float(prob[idx, j].mean())
+    if params.position == "ruler":
+        poses[:, :3, 3], _ = ruler_positions(points, prob, poses[:, :3, 3], np.asarray(arc, np.float64), params.ruler_tau,
+                                             top, params.ruler_neighbours, params.ruler_edge)
     return Keypoints(poses, scores)
 
 
@@ -109,12 +117,16 @@ class KeypointDetector:
         net_params: its input size and features.
         decode_params: decoding settings.
         seed: seeds the subsampling of large clouds.
+        keypoint_arc: (K,) m, the keypoints' arc lengths along the template's midline
+            (:meth:`~tiebot.cloth.template.ClothTemplate.keypoint_arclength`); needed by
+            ``decode_params.position: ruler``.
     """
 
     def __init__(self, net: KeypointNet, net_params: KeypointNetParams, decode_params: KeypointDecodeParams,
-                 device: torch.device | str = "cpu", seed: int = 0):
+                 device: torch.device | str = "cpu", seed: int = 0, keypoint_arc: np.ndarray | None = None):
         self.net, self.net_params, self.decode_params = net.eval(), net_params, decode_params
         self.device, self.seed = torch.device(device), seed
+        self.keypoint_arc = None if keypoint_arc is None else np.asarray(keypoint_arc, np.float64)
 
     def sample(self, points: np.ndarray) -> np.ndarray:
         """Indices of ``net_params.points`` points (:func:`sample_cloud`, first point first)."""
@@ -142,5 +154,5 @@ class KeypointDetector:
             votes = (arr["vote_z"], arr["vote_x"])
         if out.offset is not None:
             arr["offset"] = out.offset[0].cpu().numpy().astype(np.float64)
-        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes, arr.get("offset"))
+        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes, arr.get("offset"), self.keypoint_arc)
         return kp, {"points": pts, **arr}

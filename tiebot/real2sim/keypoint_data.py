@@ -19,6 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from tiebot.cloth.keypoint_frames import keypoint_poses, point_labels
 from tiebot.cloth.sim import ClothSim, Pose
@@ -178,6 +179,33 @@ def jittered_camera(cam: PinholeCamera, target: np.ndarray, shift: float, tilt: 
     return cam.with_pose(look_at(eye, aim, up))
 
 
+def hide_span(points: np.ndarray, colours: np.ndarray, verts: np.ndarray, u: np.ndarray, length: tuple[float, float],
+              keep_at_least: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Cut one span of the cloth along u from a rendered cloud, as a hand or an upper layer hides it.
+
+    The span's length is drawn from ``length`` (shares of u) and its start so that it may run off
+    either end (a hidden tip) or lie inside. Why: a net trained on whole ties places keypoints by
+    the cloth's visible extent, and the demonstrator's hand hides the narrow end. Measured on
+    Table 3's frame-20 detector (a clean render of the true shape, docs/keypoints.md): with the
+    tie whole every keypoint is within 2 cm; with u > 0.85 cut away keypoints 1-4 slide 3, 7,
+    11 and 19 cm towards the wide tip. The labels stay those of the whole mesh.
+
+    Args:
+        points, colours: (N, 3) the cloud, m, and its RGB.
+        verts: (V, 3) m, the rendered mesh; ``u``: (V,) its material coordinate along the tie.
+        length: the span's (low, high) share of the tie's length.
+        keep_at_least: a cut that would leave fewer points is not made.
+        rng: the draw.
+    """
+    span = rng.uniform(*length)
+    start = rng.uniform(-0.5 * span, 1.0 - 0.5 * span)
+    pu = u[cKDTree(verts).query(points)[1]]
+    keep = (pu < start) | (pu > start + span)
+    if keep.sum() < keep_at_least:
+        return points, colours
+    return points[keep], colours[keep]
+
+
 def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params: KeypointDataParams, points: int,
                   render_cfg: RenderConfig, seed: int, progress=None) -> CloudSet:
     """Render every shape ``params.views`` times and label ``points`` points of each cloud.
@@ -219,6 +247,8 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                 depth = view.depth + rng.normal(0.0, params.depth_noise, view.depth.shape).astype(np.float32)
                 pts, rc = view_cam.backproject(depth, view.cloth_mask)
                 col = view.color[rc[:, 0], rc[:, 1]].astype(np.float32) / 255.0
+                if params.hide_share and rng.random() < params.hide_share:
+                    pts, col = hide_span(pts, col, verts, tpl.uv[:, 0], params.hide_length, points, rng)
                 if len(pts) < 16:
                     continue
                 pick = sample_cloud(pts, points, rng, random_start=True)

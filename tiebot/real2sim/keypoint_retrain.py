@@ -84,7 +84,8 @@ class KeypointTrainer:
         return KeypointNet(net_config(self.kp.net)).to(self.device)
 
     def detector(self, net: KeypointNet) -> KeypointDetector:
-        return KeypointDetector(net, self.kp.net, self.kp.decode, self.device, seed=self.cfg.seed)
+        return KeypointDetector(net, self.kp.net, self.kp.decode, self.device, seed=self.cfg.seed,
+                                keypoint_arc=self.template.keypoint_arclength())
 
     def clouds_near(self, mesh: np.ndarray, count: int, seed: int, rounds: int = 1, scale: float = 1.0) -> tuple[CloudSet, float, float]:
         """Labelled clouds of ``count`` shapes simulated near ``mesh`` (V, 3); and the seconds of

@@ -24,17 +24,18 @@ Writes the retrained detectors to ``<models>/table3/`` (``iterative_<frame>.pt``
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from tiebot.cloth.template import load_template
+from tiebot.cloth.template import ClothTemplate, load_template
 from tiebot.config import Config
 from tiebot.eval.keypoints import pose_errors, true_keypoint_poses
 from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
-from tiebot.io.recording import RecordingError, read_recording
+from tiebot.io.recording import Recording, RecordingError, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
@@ -63,6 +64,40 @@ def visible_keypoints(points: np.ndarray, true: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     return cKDTree(points).query(true[:, :3, 3])[0] < VISIBLE_WITHIN
+
+
+@dataclass
+class TestSet:
+    """Table 3's held-out frames of ``keypoints.eval.case``: each frame's segmented cloud
+    (points, colours), its true keypoint poses and which of them the cloud sees."""
+
+    template: ClothTemplate
+    truth: Recording
+    segment: Recording
+    truth_template: ClothTemplate
+    frames: list[int]
+    clouds: dict[int, tuple[np.ndarray, np.ndarray]]
+    truths: dict[int, np.ndarray]
+    seen: dict[int, np.ndarray]
+
+
+def load_test_set(cfg: Config, template_dir: Path = Path("data/templates"), demo_dir: Path = Path("data/demo"),
+                  segment_dir: Path = Path("data/segment")) -> TestSet:
+    """The stage's test frames, clouds and true poses (also for the prototypes that re-decode them)."""
+    ev = cfg.keypoints.eval
+    tpl = load_template(Path(template_dir) / "tie.ply")
+    truth_path, seg_path = Path(demo_dir) / f"{ev.case}.mcap", Path(segment_dir) / f"{ev.case}.mcap"
+    for p in (truth_path, seg_path):
+        if not p.is_file():
+            raise RecordingError(f"{p}: not found (run `dvc repro segment`)")
+    truth, seg = read_recording(truth_path), read_recording(seg_path)
+    truth_tpl = demo_template(cfg, truth)
+    frames = test_frames(len(truth), ev.frames)
+    kp_uv = tpl.uv[tpl.keypoints]
+    clouds = {t: frame_cloud(seg, t) for t in frames}
+    truths = {t: true_keypoint_poses(truth_tpl, truth.frames[t].mesh_gt[0], kp_uv) for t in frames}
+    seen = {t: visible_keypoints(clouds[t][0], truths[t]) for t in frames}
+    return TestSet(tpl, truth, seg, truth_tpl, frames, clouds, truths, seen)
 
 
 def table_markdown(summary: pd.DataFrame, case: str, frames: list[int], visible: pd.DataFrame | None = None) -> str:
@@ -116,23 +151,13 @@ def run(
     report_dir: Path = Path("reports"),
 ) -> dict:
     """Table 3 on the demonstration, and both detectors on the real tie1 data."""
-    template_dir, demo_dir, segment_dir, model_dir, report_dir = map(Path, (template_dir, demo_dir, segment_dir, model_dir, report_dir))
+    model_dir, report_dir = Path(model_dir), Path(report_dir)
     ev = cfg.keypoints.eval
-    tpl = load_template(template_dir / "tie.ply")
-    truth_path, seg_path = demo_dir / f"{ev.case}.mcap", segment_dir / f"{ev.case}.mcap"
-    for p in (truth_path, seg_path):
-        if not p.is_file():
-            raise RecordingError(f"{p}: not found (run `dvc repro segment`)")
-    truth, seg = read_recording(truth_path), read_recording(seg_path)
-    truth_tpl = demo_template(cfg, truth)
-    frames = test_frames(len(truth), ev.frames)
-    kp_uv = tpl.uv[tpl.keypoints]
+    test = load_test_set(cfg, template_dir, demo_dir, segment_dir)
+    tpl, truth, seg, truth_tpl = test.template, test.truth, test.segment, test.truth_template
+    frames, clouds, truths, seen = test.frames, test.clouds, test.truths, test.seen
     net, _, _ = load_checkpoint(model_dir / "initial.pt")
-    clouds = {t: frame_cloud(seg, t) for t in frames}
-    truths = {t: true_keypoint_poses(truth_tpl, truth.frames[t].mesh_gt[0], kp_uv) for t in frames}
     rows, poses, retrains = [], {}, []
-
-    seen = {t: visible_keypoints(clouds[t][0], truths[t]) for t in frames}
 
     def score(method: str, detector: KeypointDetector, t: int) -> None:
         err, poses[method, t] = _errors(detector, clouds[t], truths[t])

@@ -95,9 +95,9 @@ def _load_mesh(path: Path, tpl: ClothTemplate) -> np.ndarray:
 class _Detector:
     """A method's current detector, retrained near its own estimates (warm start)."""
 
-    def __init__(self, cfg: Config, net, trainer_factory, seed: int, out: Path):
+    def __init__(self, cfg: Config, net, trainer_factory, seed: int, out: Path, keypoint_arc: np.ndarray | None = None):
         self.cfg, self.trainer_factory, self.seed, self.out = cfg, trainer_factory, seed, out
-        self.detector = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
+        self.detector = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=keypoint_arc)
         self.events: list[dict] = []
 
     @property
@@ -142,7 +142,8 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
     if start_detector is not None:
         ckpt = out / "detector.pt" if (out / "detector.pt").is_file() else start_detector
         net, _, meta = load_checkpoint(ckpt)
-        detector = _Detector(cfg, net, trainer_factory, cfg.seed + 1000 * (1 + sorted(cfg.mesh_sequence.segments).index(key)), out)
+        detector = _Detector(cfg, net, trainer_factory, cfg.seed + 1000 * (1 + sorted(cfg.mesh_sequence.segments).index(key)), out,
+                             tpl.keypoint_arclength())
         detector.events = list(meta.get("retrains", [])) if ckpt == out / "detector.pt" else []
         if ckpt != out / "detector.pt":
             save_checkpoint(out / "detector.pt", net, cfg.keypoints.net, {"retrains": []})

@@ -78,7 +78,8 @@ def real_tie1(cfg: Config, folder: Path, model_dir: Path, out: Path) -> dict:
     from tiebot.stages.mesh_align import settler
 
     net, params, _ = load_checkpoint(Path(model_dir) / "initial.pt")
-    det = KeypointDetector(net, params, cfg.keypoints.decode, seed=cfg.seed)
+    tie = make_tie(cfg.template.tie)
+    det = KeypointDetector(net, params, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie.keypoint_arclength())
 
     def detect(points, colours):
         try:
@@ -86,7 +87,7 @@ def real_tie1(cfg: Config, folder: Path, model_dir: Path, out: Path) -> dict:
         except KeypointError:
             return None
 
-    fit = fit_tie1(cfg, folder, make_tie(cfg.template.tie), detect, settler(cfg, cfg.mesh_sequence.align.settle_steps))
+    fit = fit_tie1(cfg, folder, tie, detect, settler(cfg, cfg.mesh_sequence.align.settle_steps))
     write_text(out / "real_tie1.csv", fit.table.to_csv(index=False, float_format="%.6g"))
     from tiebot.render.rgbd import Renderer
 
