@@ -41,9 +41,12 @@ def save_inputs(case: str, path: Path, frames: int, meshes: Path) -> None:
     cfg = load("params.yaml")
     seg, mt = read_recording(f"data/segment/{case}.mcap"), read_recording(f"data/match/{case}.mcap")
     net, p, _ = load_checkpoint("models/keypoints/initial.pt")
-    det = KeypointDetector(net, p, cfg.keypoints.decode)
+    from tiebot.cloth.template import load_template
+
+    arc = load_template(meshes / case / "align" / "template.ply").keypoint_arclength()
+    det = KeypointDetector(net, p, cfg.keypoints.decode, keypoint_arc=arc)
     blob = {"start": read_ply(meshes / case / "align" / "initial.ply").vertices}
-    from tiebot.perception.hand import hand_motion
+    from tiebot.perception.hand import frame_hand, hand_motion
 
     for t in range(1, min(frames + 1, len(seg))):
         f = seg.frames[t]
@@ -54,7 +57,8 @@ def save_inputs(case: str, path: Path, frames: int, meshes: Path) -> None:
         cam = hand.camera  # frame t-1's view and depth, for HandMotion.hidden (hfm.hidden_margin)
         blob[f"hand_K_{t}"], blob[f"hand_pose_{t}"], blob[f"hand_depth_{t}"] = cam.K, cam.pose, hand.depth.astype(np.float32)
         blob[f"hand_size_{t}"] = np.array([cam.width, cam.height, cam.near, cam.far])
-        blob[f"keypoints_{t}"] = det.predict(f.points.astype(np.float64), col)[0].poses
+        seen = frame_hand(seg.calibration, f, cfg.mesh_sequence.hfm.hand) if p.hand else None
+        blob[f"keypoints_{t}"] = det.predict(f.points.astype(np.float64), col, hand=seen)[0].poses
     np.savez_compressed(path, **blob)
 
 
@@ -102,7 +106,7 @@ def main() -> None:
         sim.settle(max_steps=5)  # kernel compile / load outside the timing
         for method in ("ours", "no_kp"):
             cur = iter(idx)
-            detect = (lambda p, c: kps[next(cur)]) if METHODS[method].use_keypoints else None  # noqa: E731
+            detect = (lambda p, c, h=None: kps[next(cur)]) if METHODS[method].use_keypoints else None  # noqa: E731
             t0 = time.perf_counter()
             res = list(estimate(sim, tpl, frames, start, METHODS[method], params, detect=detect, samples=samples))
             wall = time.perf_counter() - t0

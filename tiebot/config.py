@@ -224,6 +224,8 @@ class KeypointNetParams(_Strict):
 
     points: int = Field(1024, ge=64, description="points per cloud fed to the network")
     colour: bool = Field(True, description="RGB as input features: the two sides differ in colour, not shape")
+    hand: bool = Field(False, description="the demonstrator's hand points join the cloud, flagged by one more input feature: "
+                       "a hand hides the cloth it holds, and its points show where that cloth is (tiebot/perception/hand.py)")
     sa: tuple[tuple[int, float, int, tuple[int, ...]], ...] = Field(
         ((256, 0.05, 16, (32, 32, 64)), (64, 0.15, 16, (64, 64, 128)), (16, 0.4, 16, (128, 128, 256)), (0, 0.0, 0, (256, 256))),
         description="set abstractions: (centres, radius m, neighbours, MLP widths), fine to coarse; 0 centres = global",
@@ -271,7 +273,7 @@ class KeypointDataParams(_Strict):
     side_swap: float = Field(0.5, ge=0, le=1, description="share of views with the sides swapped (the tie turned over about its midline)")
     hide_share: float = Field(0.0, ge=0, le=1, description="share of views with one span of the tie (along u) cut from the cloud, "
                               "as a hand or a layer hides it: the keypoints must not follow the visible extent")
-    hide_length: tuple[float, float] = Field((0.05, 0.3), description="the hidden span's length, a share of the tie's length (u), drawn uniformly")
+    hide_length: tuple[float, float] = Field((0.1, 0.3), description="the hidden span's length, a share of the tie's length (u), drawn uniformly")
     workers: int = Field(2, ge=1, description="simulation processes")
 
     @model_validator(mode="after")

@@ -559,10 +559,10 @@ def main() -> None:
     detect = None
     if hfm.METHODS[a.method].use_keypoints:
         net, _, _ = load_checkpoint(st["detector"])
-        det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
+        det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=st["tpl"].keypoint_arclength())
 
-        def detect(points, colours):
-            return det.predict(points, colours)[0].poses
+        def detect(points, colours, hand_points=None):
+            return det.predict(points, colours, hand=hand_points)[0].poses
 
     from tiebot.render.camera import frame_camera
 

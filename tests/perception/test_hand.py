@@ -10,7 +10,7 @@ import pytest
 
 from tiebot.config import HandConfig
 from tiebot.io.recording import Calibration, Frame
-from tiebot.perception.hand import hand_motion
+from tiebot.perception.hand import frame_hand, hand_motion
 from tiebot.render.camera import PinholeCamera, look_at
 
 W, H, F = 640, 480, 525.0
@@ -71,3 +71,17 @@ def test_hidden_points_lie_behind_the_depth_of_frame_t_minus_1():
     hidden = motion.hidden(np.vstack([under_table, under, beside, far_out]), margin=0.02)
     np.testing.assert_array_equal(hidden, [True, False, False, False])
     assert not motion.hidden(under_table, margin=0.06).any()  # the hand is only 5 cm in front
+
+
+def test_frame_hand_takes_the_hand_pixels_of_one_frame_with_their_colours():
+    calib = Calibration(K, W, H)
+    f = _frame(0, 0)
+    pts, col = frame_hand(calib, f, HandConfig(reach=0.5))
+    assert len(pts) == 80 * 80 and col.shape == (80 * 80, 3)  # the hand's square, none of the table or the cloth
+    assert 1000 < len(frame_hand(calib, f, HandConfig())[0]) < 80 * 80  # its far rows lie beyond reach (15 cm) of the cloth
+    np.testing.assert_allclose(pts[:, 2], 0.05, atol=1e-3)
+    assert 0.0 <= col.min() and col.max() <= 1.0
+    assert len(frame_hand(calib, _frame(0, None), HandConfig())[0]) == 0
+    f.depth = None
+    with pytest.raises(ValueError, match="frame 0"):
+        frame_hand(calib, f, HandConfig())

@@ -6,8 +6,8 @@ import pytest
 from tiebot.cloth.keypoint_frames import point_labels
 from tiebot.cloth.template import make_tie
 from tiebot.cloth.topology import count_self_intersections
-from tiebot.config import Config, KeypointDataParams
-from tiebot.real2sim.keypoint_data import ShapeMaker, Shapes, hide_span, render_clouds
+from tiebot.config import Config, HandConfig, KeypointDataParams
+from tiebot.real2sim.keypoint_data import CloudSet, ShapeMaker, Shapes, hide_span, render_clouds
 from tiebot.render.camera import PinholeCamera
 
 PARAMS = KeypointDataParams(shapes=2, views=2, hold_steps=20, release_steps=20, release_share=0.5, workers=1, move=0.08, lift=0.06)
@@ -122,3 +122,21 @@ def test_hide_span_keeps_a_cloud_that_would_get_too_small():
 def test_hide_length_is_checked():
     with pytest.raises(ValueError, match="hide_length"):
         KeypointDataParams(hide_length=(0.3, 0.1))
+
+
+def test_hand_points_join_the_cloud_flagged_and_labelled_as_the_cloth_they_hold(made):
+    """``hand`` given: the rendered hand's points above the table join the cloud, flagged in
+    ``CloudSet.hand``, each labelled as the cloth surface nearest it (the held keypoint's)."""
+    cfg, tpl, start, *_ = made
+    k = int(tpl.keypoints[2])
+    held = Shapes(start[None].astype(np.float32), start[k][None, None].astype(np.float32))
+    cam = PinholeCamera.from_config(cfg.camera)
+    params = PARAMS.model_copy(update={"views": 1, "side_swap": 0.0, "occlude_share": 1.0})
+    plain = render_clouds(tpl, held, cam, params, 256, cfg.render, seed=2)
+    clouds = render_clouds(tpl, held, cam, params, 256, cfg.render, seed=2, hand=HandConfig())
+    assert plain.hand is None and clouds.hand.shape == (1, 256)
+    on = clouds.hand[0] > 0
+    assert on.sum() >= 10 and (clouds.points[0, on, 2] > HandConfig().min_height).all()
+    near = np.linalg.norm(clouds.points[0, on] - start[k], axis=1) < 0.06
+    assert near.any() and clouds.prob[0, on][near, 2].max() > 0.5  # the hand over keypoint 2 stands for it
+    assert len(CloudSet.concat([clouds, clouds]).hand) == 2

@@ -83,6 +83,9 @@ class Tie1Result:
     means: pd.DataFrame
     views: dict
 
+# The authors' clouds are the tie's points alone: a detector that takes the hand sees none.
+NO_HAND = (np.zeros((0, 3)), np.zeros((0, 3)))
+
 
 def evaluate_tie1(cfg: Config, folder: Path, detectors: dict) -> Tie1Result:
     """Run each detector on the 13 real clouds; errors against the authors' meshes (metres)."""
@@ -99,7 +102,7 @@ def evaluate_tie1(cfg: Config, folder: Path, detectors: dict) -> Tie1Result:
         true = reference_poses(verts, f, kp, u)
         pts, col = load_cloud(folder, n)
         for name, det in detectors.items():
-            k, _ = det.predict(world(pts), col / 255.0)
+            k, _ = det.predict(world(pts), col / 255.0, hand=NO_HAND)
             e = pose_errors(k.poses, true)
             rows.append({"frame": n, "method": name, "position": float(e["position"].mean()), "z": float(e["z"].mean()),
                          "z_unsigned": float(np.minimum(e["z"], 180 - e["z"]).mean()), "x": float(e["x"].mean()), "_poses": k.poses, "_true": true})

@@ -23,7 +23,7 @@ from tiebot.nets.pointnet2 import KeypointNet, NetConfig, SALayer
 
 def net_config(params: KeypointNetParams) -> NetConfig:
     return NetConfig(
-        in_features=3 if params.colour else 0,
+        in_features=(3 if params.colour else 0) + (1 if params.hand else 0),
         sa=tuple(SALayer(n, r, k, tuple(m)) for n, r, k, m in params.sa),
         fp=tuple(tuple(m) for m in params.fp),
         head=params.head,
@@ -94,7 +94,11 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
             move[..., :2] = rng.normal(0.0, params.shift, (len(idx), 1, 2))
             pts, kpos = pts + move, kpos + move
     t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
-    return Batch(t(pts), t(col) if colour else None, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx), t(kpos))
+    feats = [col] if colour else []
+    if getattr(clouds, "hand", None) is not None:
+        feats.append(clouds.hand[idx][..., None])  # 1 on the hand's points (keypoints.net.hand)
+    feats = t(np.concatenate(feats, axis=-1)) if feats else None
+    return Batch(t(pts), feats, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx), t(kpos))
 
 
 def probability_loss(pred: torch.Tensor, label: torch.Tensor, positive_weight: float = 0.0) -> torch.Tensor:
@@ -173,7 +177,7 @@ def train(net: KeypointNet, clouds, params: KeypointTrainParams, steps: int, see
 
     sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
     history = []
-    colour = net.cfg.in_features > 0
+    colour = net.cfg.in_features - (getattr(clouds, "hand", None) is not None) > 0
     bar = tqdm(range(steps), desc=desc, leave=False)
     for k in bar:
         idx = rng.choice(len(clouds), min(params.batch, len(clouds)), replace=len(clouds) < params.batch)

@@ -65,6 +65,36 @@ class HandMotion:
         return out
 
 
+def hand_pixels(camera: PinholeCamera, depth: np.ndarray, cloth_mask: np.ndarray, cloth: np.ndarray,
+                params: HandConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The hand in one view: points (H, 3) m and their pixels (H, 2) (row, col).
+
+    A pixel outside ``cloth_mask`` whose depth lifts it between ``min_height`` and
+    ``max_height`` above the table (z = 0) and within ``reach`` of a ``cloth`` point (N, 3) m.
+    The same rule serves the demo's frames and the detector's training renders, so that the
+    hand points the detector learns from are the ones it is given.
+    """
+    pts, rc = camera.backproject(depth, mask=~np.asarray(cloth_mask, bool))
+    keep = (pts[:, 2] > params.min_height) & (pts[:, 2] < params.max_height)
+    pts, rc = pts[keep], rc[keep]
+    if len(pts) == 0 or len(cloth) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 2), np.int64)
+    near = cKDTree(np.asarray(cloth, np.float64)).query(pts, distance_upper_bound=params.reach)[0] < params.reach
+    return pts[near], rc[near]
+
+
+def frame_hand(calib: Calibration, frame: Frame, params: HandConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The hand's points (H, 3) m and colours (H, 3) in [0, 1] in one segmented frame.
+
+    Raises:
+        ValueError: the frame lacks its depth, cloth mask or segmented cloud (names the frame).
+    """
+    if frame.mask is None or frame.points is None or frame.depth is None:
+        raise ValueError(f"frame {frame.index}: no depth, cloth mask or segmented cloud (run the segment stage)")
+    pts, rc = hand_pixels(frame_camera(calib, frame), frame.depth, frame.mask, frame.points, params)
+    return pts, np.asarray(frame.color)[rc[:, 0], rc[:, 1]].astype(np.float64) / 255.0
+
+
 def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandConfig, flow: TwoWayFlow | None = None) -> HandMotion:
     """The hand's points in ``before`` and where the flow carries them in ``after``.
 
@@ -83,13 +113,7 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
     cloth = np.asarray(before.points, np.float64)
     cam0, cam1 = frame_camera(calib, before), frame_camera(calib, after)
     none = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloth, cam0, before.depth)
-    pts, rc = cam0.backproject(before.depth, mask=~before.mask)
-    keep = (pts[:, 2] > params.min_height) & (pts[:, 2] < params.max_height)
-    pts, rc = pts[keep], rc[keep]
-    if len(pts) < params.min_points or len(cloth) == 0:
-        return none
-    near = cKDTree(cloth).query(pts, distance_upper_bound=params.reach)[0] < params.reach
-    pts, rc = pts[near], rc[near]
+    pts, rc = hand_pixels(cam0, before.depth, before.mask, cloth, params)
     if len(pts) < params.min_points:
         return none
     flow = flow or TwoWayFlow()

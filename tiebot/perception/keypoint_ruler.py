@@ -61,13 +61,11 @@ def ruler_positions(points: np.ndarray, prob: np.ndarray, positions: np.ndarray,
     out, placed = positions.copy(), np.zeros(len(positions), bool)
     for k in range(1, len(positions)):
         target = arc[k] - arc[0]
-        reach = np.isfinite(g) & (np.abs(g - target) < 3 * tau)
-        if not reach.any():
+        # exp(-inf) = 0: points no path reaches weigh nothing
+        w = np.exp(-0.5 * ((g - target) / tau) ** 2) * prob[:, k]
+        if not ((np.abs(g - target) < 3 * tau) & (w > 0)).any():
             continue
-        w = np.where(np.isfinite(g), np.exp(-0.5 * ((g - target) / tau) ** 2), 0.0) * prob[:, k]
         idx = np.argsort(-w)[:top]
-        if w[idx].sum() <= 0:
-            continue
         out[k] = (w[idx] / w[idx].sum()) @ points[idx]
         placed[k] = True
     return out, placed

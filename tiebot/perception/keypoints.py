@@ -39,7 +39,7 @@ class Keypoints:
 
 def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: np.ndarray,
            params: KeypointDecodeParams, votes: tuple[np.ndarray, np.ndarray] | None = None,
-           offsets: np.ndarray | None = None, arc: np.ndarray | None = None) -> Keypoints:
+           offsets: np.ndarray | None = None, arc: np.ndarray | None = None, cloth: np.ndarray | None = None) -> Keypoints:
     """Keypoint poses from per-point predictions.
 
     Args:
@@ -53,6 +53,8 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
             weighted mean of the top share's votes instead of the top share's own positions.
         arc: (K,) m, the keypoints' arc lengths along the template's midline; needed by
             ``position: ruler`` (:mod:`tiebot.perception.keypoint_ruler`).
+        cloth: (N,) bool, the cloth's points (the others are the hand's, ``keypoints.net.hand``);
+            the ruler measures along the cloth only. ``None``: all are the cloth's.
     """
     n, k = prob.shape
     top = max(1, int(round(params.top_share * n)))
@@ -86,7 +88,8 @@ def decode(points: np.ndarray, prob: np.ndarray, normal: np.ndarray, direction: 
         poses[j, :3, 3] = p
         scores[j] = float(prob[idx, j].mean())
     if params.position == "ruler":
-        poses[:, :3, 3], _ = ruler_positions(points, prob, poses[:, :3, 3], np.asarray(arc, np.float64), params.ruler_tau,
+        on = slice(None) if cloth is None else np.asarray(cloth, bool)
+        poses[:, :3, 3], _ = ruler_positions(points[on], prob[on], poses[:, :3, 3], np.asarray(arc, np.float64), params.ruler_tau,
                                              top, params.ruler_neighbours, params.ruler_edge)
     return Keypoints(poses, scores)
 
@@ -133,19 +136,38 @@ class KeypointDetector:
         return sample_cloud(points, self.net_params.points, np.random.default_rng(self.seed))
 
     @torch.no_grad()
-    def predict(self, points: np.ndarray, colours: np.ndarray | None = None) -> tuple[Keypoints, dict[str, np.ndarray]]:
+    def predict(self, points: np.ndarray, colours: np.ndarray | None = None,
+                hand: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Keypoints, dict[str, np.ndarray]]:
         """Keypoints of a world cloud (N, 3) m with colours (N, 3) in [0, 1] (needed when the net
-        uses colour); also the per-point outputs on the sampled points."""
+        uses colour); also the per-point outputs on the sampled points (``cloth``: which of them
+        are the cloth's).
+
+        Args:
+            hand: the demonstrator's hand in the same view, points (H, 3) m and colours (H, 3)
+                (:func:`tiebot.perception.hand.frame_hand`; H may be 0); needed by a detector
+                trained with ``keypoints.net.hand``, ignored by others.
+        """
         points = np.asarray(points, np.float64)
         if points.ndim != 2 or points.shape[1] != 3:
             raise KeypointError(f"points must be (N, 3), got {points.shape}")
         if self.net_params.colour and (colours is None or len(colours) != len(points)):
             raise KeypointError("this detector takes colours: pass (N, 3) RGB in [0, 1] with the points")
+        flag = np.zeros(len(points))
+        if self.net_params.hand:
+            if hand is None:
+                raise KeypointError("this detector takes the hand's points (keypoints.net.hand): pass hand=(points, colours), "
+                                    "empty where no hand is seen (tiebot.perception.hand.frame_hand)")
+            hp, hc = np.asarray(hand[0], np.float64).reshape(-1, 3), np.asarray(hand[1], np.float64).reshape(-1, 3)
+            points, flag = np.concatenate([points, hp]), np.r_[flag, np.ones(len(hp))]
+            colours = None if colours is None else np.concatenate([np.asarray(colours, np.float64), hc])
         idx = self.sample(points)
         pts = points[idx]
         c = centre(pts)
         xyz = torch.as_tensor((pts - c)[None], dtype=torch.float32, device=self.device)
-        feats = torch.as_tensor(np.asarray(colours)[idx][None], dtype=torch.float32, device=self.device) if self.net_params.colour else None
+        feats = [np.asarray(colours)[idx]] if self.net_params.colour else []
+        if self.net_params.hand:
+            feats.append(flag[idx, None])
+        feats = torch.as_tensor(np.concatenate(feats, axis=1)[None], dtype=torch.float32, device=self.device) if feats else None
         out = self.net(xyz, feats)
         arr = {k: getattr(out, k)[0].cpu().numpy().astype(np.float64) for k in ("prob", "normal", "direction")}
         votes = None
@@ -154,5 +176,7 @@ class KeypointDetector:
             votes = (arr["vote_z"], arr["vote_x"])
         if out.offset is not None:
             arr["offset"] = out.offset[0].cpu().numpy().astype(np.float64)
-        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes, arr.get("offset"), self.keypoint_arc)
-        return kp, {"points": pts, **arr}
+        cloth = flag[idx] == 0
+        kp = decode(pts, arr["prob"], arr["normal"], arr["direction"], self.decode_params, votes, arr.get("offset"), self.keypoint_arc,
+                    cloth)
+        return kp, {"points": pts, "cloth": cloth, **arr}

@@ -427,14 +427,17 @@ def measure(tpl: ClothTemplate, index: int, positions: np.ndarray, cloud: np.nda
 @dataclass
 class FrameInput:
     """What HFM sees of frame t: the segmented cloud (N, 3) m and colours (N, 3) in [0, 1], the
-    matches (M, 10) from frame t-1 to t (None for frame 0 or where there are none), and the
-    hand's motion from t-1 to t (None: not known, e.g. frame 0)."""
+    matches (M, 10) from frame t-1 to t (None for frame 0 or where there are none), the
+    hand's motion from t-1 to t (None: not known, e.g. frame 0), and the hand's points (H, 3) m
+    and colours (H, 3) in frame t, for a detector that takes them (``keypoints.net.hand``;
+    None: not gathered)."""
 
     index: int
     points: np.ndarray
     colours: np.ndarray
     matches: np.ndarray | None
     hand: HandMotion | None = None
+    hand_points: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switches: Switches, params: HFMParams,
@@ -443,7 +446,8 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
     the estimate of the frame before the first. Yields a :class:`StepResult` per frame.
 
     Args:
-        detect: ``f(points, colours) -> (5, 4, 4) poses or None``, the current keypoint detector.
+        detect: ``f(points, colours, hand_points) -> (5, 4, 4) poses or None``, the current
+            keypoint detector (``hand_points``: :attr:`FrameInput.hand_points`).
         retrain: ``f(mesh)``: retrain the detector near ``mesh`` (V, 3) (warm start); the next
             ``detect`` uses it. ``None``: never retrain.
         retrains_done: retrains already spent (a resumed run keeps its budget).
@@ -467,7 +471,7 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
 
         def fit():
             """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
-            kp = detect(cloud, f.colours) if uses_kp else None
+            kp = detect(cloud, f.colours, f.hand_points) if uses_kp else None
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:

@@ -24,7 +24,8 @@ from scipy.spatial import cKDTree
 from tiebot.cloth.keypoint_frames import keypoint_poses, point_labels
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
-from tiebot.config import KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
+from tiebot.config import HandConfig, KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
+from tiebot.perception.hand import hand_pixels
 from tiebot.perception.keypoints import sample_cloud
 from tiebot.render.camera import PinholeCamera, look_at
 
@@ -46,6 +47,8 @@ class CloudSet:
         points, colours: (M, N, 3) world m; RGB in [0, 1].
         prob: (M, N, 5) keypoint labels; ``z``, ``x``: (M, N, 3) unit axes per point.
         poses: (M, 5, 4, 4) true keypoint poses.
+        hand: (M, N) 1 on the demonstrator's hand points, 0 on the cloth's; ``None`` where the
+            clouds are the cloth's alone (``keypoints.net.hand`` off).
     """
 
     points: np.ndarray
@@ -54,13 +57,15 @@ class CloudSet:
     z: np.ndarray
     x: np.ndarray
     poses: np.ndarray
+    hand: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.points)
 
     @staticmethod
     def concat(sets: list[CloudSet]) -> CloudSet:
-        return CloudSet(*(np.concatenate([getattr(s, f) for s in sets]) for f in ("points", "colours", "prob", "z", "x", "poses")))
+        fields = ("points", "colours", "prob", "z", "x", "poses") + (("hand",) if all(s.hand is not None for s in sets) else ())
+        return CloudSet(*(np.concatenate([getattr(s, f) for s in sets]) for f in fields))
 
 
 def _random_goals(sim: ClothSim, tpl: ClothTemplate, params: KeypointDataParams, rng: np.random.Generator, scale: float = 1.0):
@@ -188,7 +193,10 @@ def hide_span(points: np.ndarray, colours: np.ndarray, verts: np.ndarray, u: np.
     the cloth's visible extent, and the demonstrator's hand hides the narrow end. Measured on
     Table 3's frame-20 detector (a clean render of the true shape, docs/keypoints.md): with the
     tie whole every keypoint is within 2 cm; with u > 0.85 cut away keypoints 1-4 slide 3, 7,
-    11 and 19 cm towards the wide tip. The labels stay those of the whole mesh.
+    11 and 19 cm towards the wide tip. The labels stay those of the whole mesh. Training with
+    it did not help (``hide_share`` 1.0 on frame 20's retrain: its demo cloud 0.0369 -> 0.0398 m),
+    so it is off by default; the ruler decoding (:mod:`tiebot.perception.keypoint_ruler`) is
+    what fixed the slide. Each call builds its own k-d tree of ``verts`` (one per view).
 
     Args:
         points, colours: (N, 3) the cloud, m, and its RGB.
@@ -207,8 +215,13 @@ def hide_span(points: np.ndarray, colours: np.ndarray, verts: np.ndarray, u: np.
 
 
 def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params: KeypointDataParams, points: int,
-                  render_cfg: RenderConfig, seed: int, progress=None) -> CloudSet:
+                  render_cfg: RenderConfig, seed: int, progress=None, hand: HandConfig | None = None) -> CloudSet:
     """Render every shape ``params.views`` times and label ``points`` points of each cloud.
+
+    With ``hand`` (``keypoints.net.hand``), the rendered hand's points join each cloud, found by
+    the rule that finds them in the demo's frames (:func:`tiebot.perception.hand.hand_pixels`)
+    and flagged in :attr:`CloudSet.hand`; each is labelled as the cloth surface nearest it, the
+    cloth it holds.
 
     A share ``params.side_swap`` of the views shows the shape with its sides swapped (the tie
     turned over about its midline): without them, data near a mostly front-up tie teaches the
@@ -219,7 +232,7 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
 
     rng = np.random.default_rng(seed)
     aspect = float(np.ptp(tpl.vertices[:, 0]) / np.ptp(tpl.vertices[:, 1]))
-    out: dict[str, list] = {k: [] for k in ("points", "colours", "prob", "z", "x", "poses")}
+    out: dict[str, list] = {k: [] for k in ("points", "colours", "prob", "z", "x", "poses", "hand")}
     with Renderer(render_cfg, seed=seed) as renderer:
         for s, verts in enumerate(shapes.positions.astype(np.float64)):
             poses = keypoint_poses(verts, tpl.faces, tpl.uv, tpl.keypoints)
@@ -251,19 +264,28 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                     pts, col = hide_span(pts, col, verts, tpl.uv[:, 0], params.hide_length, points, rng)
                 if len(pts) < 16:
                     continue
+                flag = np.zeros(len(pts), np.float32)
+                if hand is not None:
+                    hp, hrc = hand_pixels(view_cam, depth, view.cloth_mask, pts, hand)
+                    pts = np.concatenate([pts, hp])
+                    col = np.concatenate([col, view.color[hrc[:, 0], hrc[:, 1]].astype(np.float32) / 255.0])
+                    flag = np.r_[flag, np.ones(len(hp), np.float32)]
                 pick = sample_cloud(pts, points, rng, random_start=True)
-                clouds.append((pts[pick], col[pick], swapped))
+                clouds.append((pts[pick], col[pick], swapped, flag[pick]))
             if clouds:
                 # One labelling per shape: geodesics, the closest-point scene and the axes once.
                 pts = np.concatenate([c[0] for c in clouds])
                 prob, z, x = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma)
-                for i, (p, col, swapped) in enumerate(clouds):
+                for i, (p, col, swapped, flag) in enumerate(clouds):
                     rows = slice(i * points, (i + 1) * points)
                     # The turned-over material: z (front to back) and y flip, x (along u) stays.
                     sign = -1.0 if swapped else 1.0
                     view_poses = poses * ([1.0, sign, sign, 1.0] if swapped else 1.0)
-                    for k, v in zip(out, (p, col, prob[rows], sign * z[rows], x[rows], view_poses)):
+                    for k, v in zip(out, (p, col, prob[rows], sign * z[rows], x[rows], view_poses, flag)):
                         out[k].append(np.asarray(v, np.float32))
             if progress is not None:
                 progress.update(1)
-    return CloudSet(*(np.stack(out[k]) for k in out))
+    arrays = {k: np.stack(v) for k, v in out.items()}
+    if hand is None:
+        arrays["hand"] = None
+    return CloudSet(**arrays)

@@ -37,6 +37,7 @@ from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Recording, RecordingError, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
+from tiebot.perception.hand import frame_hand
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.render.camera import PinholeCamera, frame_camera
@@ -54,8 +55,8 @@ def test_frames(n_frames: int, count: int) -> list[int]:
 VISIBLE_WITHIN = 0.01  # m: a true keypoint this close to a cloud point is in view (not under a hand or a layer)
 
 
-def _errors(detector: KeypointDetector, cloud, true: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    kp, _ = detector.predict(*cloud)
+def _errors(detector: KeypointDetector, cloud, true: np.ndarray, hand=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    kp, _ = detector.predict(*cloud, hand=hand)
     return pose_errors(kp.poses, true), kp.poses
 
 
@@ -67,9 +68,10 @@ def visible_keypoints(points: np.ndarray, true: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class TestSet:
+class HeldOutFrames:
     """Table 3's held-out frames of ``keypoints.eval.case``: each frame's segmented cloud
-    (points, colours), its true keypoint poses and which of them the cloud sees."""
+    (points, colours), the hand's points and colours (:func:`tiebot.perception.hand.frame_hand`),
+    its true keypoint poses and which of them the cloud sees."""
 
     template: ClothTemplate
     truth: Recording
@@ -79,10 +81,11 @@ class TestSet:
     clouds: dict[int, tuple[np.ndarray, np.ndarray]]
     truths: dict[int, np.ndarray]
     seen: dict[int, np.ndarray]
+    hands: dict[int, tuple[np.ndarray, np.ndarray]]
 
 
 def load_test_set(cfg: Config, template_dir: Path = Path("data/templates"), demo_dir: Path = Path("data/demo"),
-                  segment_dir: Path = Path("data/segment")) -> TestSet:
+                  segment_dir: Path = Path("data/segment")) -> HeldOutFrames:
     """The stage's test frames, clouds and true poses (also for the prototypes that re-decode them)."""
     ev = cfg.keypoints.eval
     tpl = load_template(Path(template_dir) / "tie.ply")
@@ -97,7 +100,8 @@ def load_test_set(cfg: Config, template_dir: Path = Path("data/templates"), demo
     clouds = {t: frame_cloud(seg, t) for t in frames}
     truths = {t: true_keypoint_poses(truth_tpl, truth.frames[t].mesh_gt[0], kp_uv) for t in frames}
     seen = {t: visible_keypoints(clouds[t][0], truths[t]) for t in frames}
-    return TestSet(tpl, truth, seg, truth_tpl, frames, clouds, truths, seen)
+    hands = {t: frame_hand(seg.calibration, seg.frames[t], cfg.mesh_sequence.hfm.hand) for t in frames}
+    return HeldOutFrames(tpl, truth, seg, truth_tpl, frames, clouds, truths, seen, hands)
 
 
 def table_markdown(summary: pd.DataFrame, case: str, frames: list[int], visible: pd.DataFrame | None = None) -> str:
@@ -160,7 +164,7 @@ def run(
     rows, poses, retrains = [], {}, []
 
     def score(method: str, detector: KeypointDetector, t: int) -> None:
-        err, poses[method, t] = _errors(detector, clouds[t], truths[t])
+        err, poses[method, t] = _errors(detector, clouds[t], truths[t], test.hands[t])
         for k in range(len(seen[t])):
             rows.append({"method": method, "frame": t, "keypoint": k, "visible": bool(seen[t][k]), **{n: float(e[k]) for n, e in err.items()}})
 

@@ -31,6 +31,7 @@ from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Frame, Recording, RecordingError, RecordingWriter, read_recording
 from tiebot.nets.keypoint_train import save_checkpoint
+from tiebot.perception.hand import frame_hand
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.render.camera import PinholeCamera, frame_camera
@@ -84,6 +85,14 @@ def frame_cloud(rec: Recording, index: int) -> tuple[np.ndarray, np.ndarray]:
     return f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0
 
 
+def _hand(cfg: Config, rec: Recording, f: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """Frame ``f``'s hand points and colours (``keypoints.net.hand``), by the hand term's rule."""
+    try:
+        return frame_hand(rec.calibration, f, cfg.mesh_sequence.hfm.hand)
+    except ValueError as e:
+        raise RecordingError(f"{rec.path}: {e}") from e
+
+
 def recording_camera(rec: Recording) -> PinholeCamera:
     return frame_camera(rec.calibration, rec.frames[0])
 
@@ -102,9 +111,10 @@ def predict_recording(cfg: Config, detector: KeypointDetector, tpl: ClothTemplat
         for f in tqdm(rec.frames, desc=f"keypoints {case}", leave=False):
             t0 = time.perf_counter()
             row: dict = {"frame": f.index}
+            pts, col = frame_cloud(rec, f.index)
+            hand = _hand(cfg, rec, f) if detector.net_params.hand else None
             try:
-                pts, col = frame_cloud(rec, f.index)
-                kp, _ = detector.predict(pts, col)
+                kp, _ = detector.predict(pts, col, hand=hand)
                 poses, row["flag"] = kp.poses, ""
             except KeypointError as e:
                 poses, row["flag"] = None, str(e)

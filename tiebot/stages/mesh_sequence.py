@@ -38,7 +38,7 @@ from tiebot.io.mesh import MeshData, read_ply, write_ply
 from tiebot.io.recording import Frame, RecordingError, RecordingWriter, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
 from tiebot.perception.flow import TwoWayFlow
-from tiebot.perception.hand import hand_motion
+from tiebot.perception.hand import frame_hand, hand_motion
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, cpd_step, estimate, measure, surface_samples
 
@@ -104,9 +104,9 @@ class _Detector:
     def net(self):
         return self.detector.net
 
-    def detect(self, points, colours):
+    def detect(self, points, colours, hand_points=None):
         try:
-            kp, _ = self.detector.predict(points, colours)
+            kp, _ = self.detector.predict(points, colours, hand=hand_points)
         except KeypointError:
             return None
         return kp.poses
@@ -203,9 +203,12 @@ def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path, hands: bo
             raise RecordingError(f"{seg_path}: topic '/tie/points', frame {t}: no segmented cloud")
         try:
             hand = hand_motion(seg.calibration, seg.frames[t - 1], f, hp, flow) if t > 0 and hands else None
+            # The detector's hand input: frame t's own hand points, by the same rule.
+            hand_points = frame_hand(seg.calibration, f, hp) if cfg.keypoints.net.hand else None
         except ValueError as e:
             raise RecordingError(f"{seg_path}: {e}") from e
-        frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches, hand))
+        frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches, hand,
+                                 hand_points))
     return seg, span, frames
 
 

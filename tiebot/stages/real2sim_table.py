@@ -72,6 +72,7 @@ def real_tie1(cfg: Config, folder: Path, model_dir: Path, out: Path) -> dict:
     from tiebot.cloth.template import make_tie
     from tiebot.eval.real_mesh import fit_tie1
     from tiebot.eval.real_tie1 import real_views
+    from tiebot.eval.real_keypoints import NO_HAND
     from tiebot.nets.keypoint_train import load_checkpoint
     from tiebot.perception.keypoints import KeypointDetector, KeypointError
     from tiebot.render.camera import PinholeCamera
@@ -83,7 +84,7 @@ def real_tie1(cfg: Config, folder: Path, model_dir: Path, out: Path) -> dict:
 
     def detect(points, colours):
         try:
-            return det.predict(points, colours)[0].poses
+            return det.predict(points, colours, hand=NO_HAND)[0].poses
         except KeypointError:
             return None
 

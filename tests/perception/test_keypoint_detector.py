@@ -1,0 +1,45 @@
+"""The detector's input: a cloud, and the hand's points where the net was trained with them."""
+
+import numpy as np
+import pytest
+import torch
+
+from tiebot.config import KeypointDecodeParams, KeypointNetParams
+from tiebot.nets.keypoint_train import net_config
+from tiebot.nets.pointnet2 import KeypointNet
+from tiebot.perception.keypoints import KeypointDetector, KeypointError
+
+SMALL = dict(points=128, sa=((32, 0.1, 8, (16, 16)), (0, 0.0, 0, (32,))), fp=((32,), (16,)), head=16)
+
+
+def _detector(hand: bool) -> KeypointDetector:
+    torch.manual_seed(0)
+    params = KeypointNetParams(hand=hand, **SMALL)
+    return KeypointDetector(KeypointNet(net_config(params)), params, KeypointDecodeParams(position="top", axes="top"))
+
+
+def test_a_hand_detector_takes_the_hand_and_flags_its_points():
+    rng = np.random.default_rng(0)
+    cloth, col = rng.uniform(0, 0.5, (300, 3)) * [1, 1, 0.01], rng.uniform(0, 1, (300, 3))
+    hand = (rng.uniform(0, 0.1, (60, 3)) + [0.2, 0.2, 0.05], rng.uniform(0, 1, (60, 3)))
+    det = _detector(hand=True)
+    assert det.net.cfg.in_features == 4  # RGB and the hand flag
+    with pytest.raises(KeypointError, match="hand"):
+        det.predict(cloth, col)
+    kp, out = det.predict(cloth, col, hand=hand)
+    assert kp.poses.shape == (5, 4, 4) and len(out["points"]) == 128
+    # the flagged points are the hand's: 5 cm up, the cloth lies flat at z < 0.5 cm
+    assert 0 < (~out["cloth"]).sum() < 128 and (out["points"][~out["cloth"], 2] >= 0.05).all()
+    assert (out["points"][out["cloth"], 2] < 0.01).all()
+    kp_empty, out_empty = det.predict(cloth, col, hand=(np.zeros((0, 3)), np.zeros((0, 3))))
+    assert out_empty["cloth"].all()  # no hand seen: the cloth alone, flag 0
+
+
+def test_a_plain_detector_ignores_the_hand():
+    rng = np.random.default_rng(1)
+    cloth, col = rng.uniform(0, 0.5, (300, 3)), rng.uniform(0, 1, (300, 3))
+    det = _detector(hand=False)
+    a, _ = det.predict(cloth, col)
+    b, out = det.predict(cloth, col, hand=(rng.uniform(0, 1, (50, 3)), rng.uniform(0, 1, (50, 3))))
+    np.testing.assert_array_equal(a.poses, b.poses)
+    assert out["cloth"].all()
