@@ -331,3 +331,20 @@ def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world
     assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, open_view), [], hp)[0]) == 0
     off = hp.model_copy(update={"hidden_margin": None})
     assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], off)[0]) == 0
+
+
+def test_a_frame_with_hand_points_passes_them_to_the_detector(world):
+    """``FrameInput.hand_points`` (``keypoints.net.hand``) reach the detector as a third
+    argument; frames without them keep the two-argument call."""
+    _, tpl, sim, rest = world
+    hand = (np.array([[0.1, 0.0, 0.05]]), np.array([[0.5, 0.4, 0.3]]))
+    seen = []
+
+    def detect(points, colours, *hand_points):
+        seen.append(hand_points)
+        return keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
+
+    frames = [FrameInput(1, cloud_of(tpl, rest), np.zeros((3000, 3)), None),
+              FrameInput(2, cloud_of(tpl, rest), np.zeros((3000, 3)), None, hand_points=hand)]
+    list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], HFMParams(settle_steps=5, max_retrains=0), detect=detect))
+    assert seen[0] == () and seen[-1] == (hand,)

@@ -446,8 +446,9 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
     the estimate of the frame before the first. Yields a :class:`StepResult` per frame.
 
     Args:
-        detect: ``f(points, colours, hand_points) -> (5, 4, 4) poses or None``, the current
-            keypoint detector (``hand_points``: :attr:`FrameInput.hand_points`).
+        detect: ``f(points, colours) -> (5, 4, 4) poses or None``, the current keypoint
+            detector; called with a third argument, :attr:`FrameInput.hand_points`, where the
+            frames carry them (``keypoints.net.hand``).
         retrain: ``f(mesh)``: retrain the detector near ``mesh`` (V, 3) (warm start); the next
             ``detect`` uses it. ``None``: never retrain.
         retrains_done: retrains already spent (a resumed run keeps its budget).
@@ -471,7 +472,9 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
 
         def fit():
             """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
-            kp = detect(cloud, f.colours, f.hand_points) if uses_kp else None
+            # A detector that takes the hand (keypoints.net.hand) gets its points; any other
+            # keeps the two-argument call.
+            kp = None if not uses_kp else detect(cloud, f.colours) if f.hand_points is None else detect(cloud, f.colours, f.hand_points)
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
