@@ -106,7 +106,7 @@ def main() -> None:
         sim.settle(max_steps=5)  # kernel compile / load outside the timing
         for method in ("ours", "no_kp"):
             cur = iter(idx)
-            detect = (lambda p, c, h=None: kps[next(cur)]) if METHODS[method].use_keypoints else None  # noqa: E731
+            detect = (lambda p, c: kps[next(cur)]) if METHODS[method].use_keypoints else None  # noqa: E731
             t0 = time.perf_counter()
             res = list(estimate(sim, tpl, frames, start, METHODS[method], params, detect=detect, samples=samples))
             wall = time.perf_counter() - t0

@@ -95,7 +95,7 @@ def make_batch(clouds, idx: np.ndarray, params: KeypointTrainParams | None, rng:
             pts, kpos = pts + move, kpos + move
     t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=device)  # noqa: E731
     feats = [col] if colour else []
-    if getattr(clouds, "hand", None) is not None:
+    if clouds.hand is not None:
         feats.append(clouds.hand[idx][..., None])  # 1 on the hand's points (keypoints.net.hand)
     feats = t(np.concatenate(feats, axis=-1)) if feats else None
     return Batch(t(pts), feats, t(clouds.prob[idx]), t(z), t(x), t(kz), t(kx), t(kpos))
@@ -177,7 +177,7 @@ def train(net: KeypointNet, clouds, params: KeypointTrainParams, steps: int, see
 
     sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
     history = []
-    colour = net.cfg.in_features - (getattr(clouds, "hand", None) is not None) > 0
+    colour = net.cfg.in_features > (clouds.hand is not None)  # the features are RGB, then the hand flag if any
     bar = tqdm(range(steps), desc=desc, leave=False)
     for k in bar:
         idx = rng.choice(len(clouds), min(params.batch, len(clouds)), replace=len(clouds) < params.batch)

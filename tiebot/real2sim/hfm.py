@@ -472,9 +472,10 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
 
         def fit():
             """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
-            # A detector that takes the hand (keypoints.net.hand) gets its points; any other
-            # keeps the two-argument call.
-            kp = None if not uses_kp else detect(cloud, f.colours) if f.hand_points is None else detect(cloud, f.colours, f.hand_points)
+            # Hand points go only where the frames carry them (keypoints.net.hand): any other
+            # detector keeps the two-argument call.
+            seen = (cloud, f.colours) if f.hand_points is None else (cloud, f.colours, f.hand_points)
+            kp = detect(*seen) if uses_kp else None
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
