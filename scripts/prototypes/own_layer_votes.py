@@ -107,9 +107,11 @@ def train(a) -> None:
 
 def decode_dumps(a) -> None:
     import pandas as pd
+    from scipy.spatial import cKDTree
 
     from tiebot.cloth.template import load_template
     from tiebot.config import load
+    from tiebot.eval.keypoints import pose_errors
     from tiebot.perception.keypoint_ruler import ruler_positions
     from tiebot.perception.keypoints import decode
 
@@ -126,24 +128,23 @@ def decode_dumps(a) -> None:
             o = {k: d[f"{k}_{t}"].astype(np.float64) for k in ("prob", "normal", "direction", "vote_z", "vote_x", "offset")}
             args = (pts, o["prob"], o["normal"], o["direction"])
             votes = (o["vote_z"], o["vote_x"])
-            top = decode(*args, dp.model_copy(update={"position": "top"}), votes, o["offset"], arc)
-            vote = decode(*args, dp.model_copy(update={"position": "vote"}), votes, o["offset"], arc)
+            # The axes do not depend on the position decoding: every variant keeps ruler's.
+            ruler = decode(*args, dp, votes, o["offset"], arc).poses  # the pipeline's decoding
+            top = decode(*args, dp.model_copy(update={"position": "top"}), votes, o["offset"], arc).poses[:, :3, 3]
+            vote = decode(*args, dp.model_copy(update={"position": "vote"}), votes, o["offset"], arc).poses[:, :3, 3]
             n_top = max(1, int(round(dp.top_share * len(pts))))
-            ruler, placed = ruler_positions(pts, o["prob"], top.poses[:, :3, 3], arc, dp.ruler_tau, n_top, dp.ruler_neighbours, dp.ruler_edge)
-            ruler_vote, _ = ruler_positions(pts, o["prob"], vote.poses[:, :3, 3], arc, dp.ruler_tau, n_top, dp.ruler_neighbours, dp.ruler_edge)
+            # the ruler measured from the vote positions: votes where it cannot reach
+            ruler_vote, _ = ruler_positions(pts, o["prob"], vote, arc, dp.ruler_tau, n_top, dp.ruler_neighbours, dp.ruler_edge)
             # the vote only where it lands off the sampled cloud (the keypoint is hidden)
-            from scipy.spatial import cKDTree
-
-            off = cKDTree(pts).query(vote.poses[:, :3, 3])[0]
-            pos = {"top": top.poses[:, :3, 3], "vote": vote.poses[:, :3, 3], "ruler": ruler,
-                   "ruler_vote": ruler_vote,  # votes where the ruler cannot reach
-                   "ruler_offcloud": np.where((off > 0.015)[:, None], vote.poses[:, :3, 3], ruler)}
-            zerr = np.degrees(np.arccos(np.clip((top.poses[:, :3, 2] * true[:, :3, 2]).sum(-1), -1, 1)))
-            xerr = np.degrees(np.arccos(np.clip((top.poses[:, :3, 0] * true[:, :3, 0]).sum(-1), -1, 1)))
+            off = cKDTree(pts).query(vote)[0]
+            pos = {"top": top, "vote": vote, "ruler": ruler[:, :3, 3], "ruler_vote": ruler_vote,
+                   "ruler_offcloud": np.where((off > 0.015)[:, None], vote, ruler[:, :3, 3])}
             for name, p in pos.items():
-                e = np.linalg.norm(p - true[:, :3, 3], axis=1)
+                poses = ruler.copy()
+                poses[:, :3, 3] = p
+                err = pose_errors(poses, true)
                 rows += [dict(mode=mode, budget=budget, seed=int(seed), frame=int(t), k=k, seen=bool(seen[k]), decode=name,
-                              position=e[k], z=zerr[k], x=xerr[k], placed=bool(placed[k])) for k in range(5)]
+                              position=err["position"][k], z=err["z"][k], x=err["x"][k]) for k in range(5)]
     df = pd.DataFrame(rows)
     df.to_csv(a.dumps / "decoded.csv", index=False)
     pd.set_option("display.width", 250)
