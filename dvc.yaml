@@ -155,11 +155,16 @@ stages:
       - tiebot/cloth
       - tiebot/io
       - tiebot/nets
+      - tiebot/perception/flow.py
+      - tiebot/perception/hand.py
       - tiebot/perception/keypoints.py
       - tiebot/perception/keypoint_ruler.py
+      - tiebot/perception/match.py
       - tiebot/perception/segment.py
+      - tiebot/real2sim/hfm.py
       - tiebot/real2sim/keypoint_data.py
       - tiebot/real2sim/keypoint_retrain.py
+      - tiebot/real2sim/keypoint_track.py
       - tiebot/render
       - tiebot/eval/keypoints.py
       - tiebot/eval/real_keypoints.py
@@ -178,6 +183,7 @@ stages:
       - camera
       - render
       - keypoints
+      - mesh_sequence.hfm
     outs:
       - models/keypoints/table3
       - reports/table3:

@@ -25,6 +25,7 @@ decoding ``ruler``: seed 0 0.0273 -> 0.0262, seed 1 0.0209 -> 0.0249; ``ruler_vo
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,8 +91,12 @@ def train(a) -> None:
         z = np.load(a.clouds / f"clouds_{a.seed}_{t}.npz")
         cs = Clouds(*(z[f] for f in FIELDS))
         steps = 2 if a.smoke else (tp.steps if t == 0 else tp.retrain_steps) * a.budget
+        t0 = time.perf_counter()
         hist = kt.train(net, cs, tp, steps, seed, dev, f"{a.mode} {a.seed} train {t}")
-        print(f"{a.mode} seed {a.seed} frame {t}: {steps} steps, last", {k: round(v, 4) for k, v in hist[-1].items()}, flush=True)
+        if dev.type == "cuda":
+            torch.cuda.synchronize()
+        print(f"{a.mode} seed {a.seed} frame {t}: {steps} steps in {time.perf_counter() - t0:.2f} s on {dev}, last",
+              {k: round(v, 4) for k, v in hist[-1].items()}, flush=True)
         if t == 0:
             continue
         pts, col = test[f"points_{t}"], test[f"colours_{t}"]

@@ -66,10 +66,13 @@ def test_keypoint_table_compares_iterative_rs_and_initial(stage_dirs):
     assert met["frames"] == [1, 2] and len(met["retrains"]) == 2
     assert met["rs_training"]["steps"] == 2 * 2  # as many steps as the iterative retrains
     summary = pd.read_csv(root / "reports/table3/table3.csv", index_col=0)
-    assert list(summary.index) == ["Iterative", "RS", "Initial"]
+    assert list(summary.index) == ["Iterative", "RS", "Initial", "Iterative + track", "RS + track", "Initial + track"]
     assert "| Iterative |" in (root / "reports/table3/table3.md").read_text()
     per_kp = pd.read_csv(root / "reports/table3/frames.csv")
-    assert len(per_kp) == 3 * 2 * 5 and per_kp.visible.all()  # a flat tie in full view: every keypoint seen
+    assert len(per_kp) == 6 * 2 * 5 and per_kp.visible.all()  # a flat tie in full view: every keypoint seen
+    # In full view tracking replaces nothing: each tracked row is its detector's.
+    assert (per_kp.source == "detected").all()
+    np.testing.assert_array_equal(summary.loc["Iterative + track"].values, summary.loc["Iterative"].values)
     assert met["visible_only"]["Iterative"]["count"] == 10
     # The retrained detectors are outputs too.
     assert load_checkpoint(root / "models/table3/iterative_0002.pt")[2]["trained_near_frame"] == 1

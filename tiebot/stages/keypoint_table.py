@@ -12,6 +12,12 @@ self-occlusion, segmentation errors included) with the demo's true mesh as the a
   of the initial tie (larger moves, ``rs_scale``), with as many optimiser steps as all the
   iterative retrains took: both start from the same model and spend the same training.
 * **Initial**: the initial detector without retraining, for reference.
+* **… + track**: each of them with the keypoints out of view (under a hand or another layer)
+  taken from the shape of frame t-1 and moved with the hand that holds them, by HFM's rules
+  (:mod:`tiebot.real2sim.keypoint_track`); the keypoints in view keep the detection. The shape
+  of t-1 and the hand's held set before it are the true ones here, as for the retrain, so these
+  rows are what tracking gives with an exact estimate (HFM's own estimate is worse on the knot:
+  docs/keypoints.md, "Tracking the keypoints out of view").
 
 Both are also run on the real tie1 clouds (``keypoints.eval.real``), against the keypoints
 of the authors' meshes (:mod:`tiebot.eval.real_keypoints`).
@@ -37,14 +43,18 @@ from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Recording, RecordingError, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
-from tiebot.perception.hand import frame_hand
+from tiebot.perception.flow import TwoWayFlow
+from tiebot.perception.hand import frame_hand, hand_motion
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
+from tiebot.real2sim.keypoint_track import DETECTED, TrackedKeypoints, held_along, track_keypoints
 from tiebot.render.camera import PinholeCamera, frame_camera
 from tiebot.render.views import closeups, contact_sheet, write_png
 from tiebot.stages.keypoints import frame_cloud, keypoint_view, recording_camera
 
 PAPER = {"Iterative": (0.028, 10.68, 14.41), "RS": (0.183, 49.0, 68.76)}  # m, deg, deg (paper Table 3)
+METHODS = ["Iterative", "RS", "Initial"]
+TRACK = " + track"  # the suffix of a method's tracked row
 
 
 def test_frames(n_frames: int, count: int) -> list[int]:
@@ -55,9 +65,9 @@ def test_frames(n_frames: int, count: int) -> list[int]:
 VISIBLE_WITHIN = 0.01  # m: a true keypoint this close to a cloud point is in view (not under a hand or a layer)
 
 
-def _errors(detector: KeypointDetector, cloud, true: np.ndarray, hand=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def _detect(detector: KeypointDetector, cloud, hand=None) -> np.ndarray:
     kp, _ = detector.predict(*cloud, hand=hand)
-    return pose_errors(kp.poses, true), kp.poses
+    return kp.poses
 
 
 def visible_keypoints(points: np.ndarray, true: np.ndarray) -> np.ndarray:
@@ -104,6 +114,27 @@ def load_test_set(cfg: Config, template_dir: Path = Path("data/templates"), demo
     return HeldOutFrames(tpl, truth, seg, truth_tpl, frames, clouds, truths, seen, hands)
 
 
+def tracker(cfg: Config, test: HeldOutFrames):
+    """A function (frame t, detected poses (K, 4, 4)) -> :class:`TrackedKeypoints` for the test
+    frames: Y_{t-1} the true shape of t-1 (on the template, by UV), the hand's motion from the
+    segmented frames, and the held set HFM's loop would carry into t, run over the true shapes
+    of frames 0 .. t-2."""
+    hfm, seg, tpl = cfg.mesh_sequence.hfm, test.segment, test.template
+    last = max(test.frames)
+    flow = TwoWayFlow()
+    try:
+        motions = {t: hand_motion(seg.calibration, seg.frames[t - 1], seg.frames[t], hfm.hand, flow) for t in range(1, last + 1)}
+    except ValueError as e:
+        raise RecordingError(f"{seg.path}: {e}") from e
+    shapes = [true_shape(test.truth_template, test.truth, t, tpl) for t in range(last)]
+    held = {t: held_along(shapes[: t - 1], [motions[u] for u in range(1, t)], hfm) for t in test.frames}
+
+    def track(t: int, detected: np.ndarray) -> TrackedKeypoints:
+        return track_keypoints(detected, shapes[t - 1], tpl, test.clouds[t][0], motions[t], hfm, held[t])
+
+    return track
+
+
 def table_markdown(summary: pd.DataFrame, case: str, frames: list[int], visible: pd.DataFrame | None = None) -> str:
     lines = [
         "# Table 3: oriented keypoint detection, iterative vs random-sample training",
@@ -115,7 +146,7 @@ def table_markdown(summary: pd.DataFrame, case: str, frames: list[int], visible:
         "|---|---|---|---|---|---|---|",
     ]
     for name, r in summary.iterrows():
-        p = PAPER.get(name, ("–", "–", "–"))
+        p = PAPER.get(name, ("–", "–", "–"))  # the paper has no tracked rows
         lines.append(f"| {name} | {r.position:.4f} | {r.z:.2f} | {r.x:.2f} | {p[0]} | {p[1]} | {p[2]} |")
     if visible is not None:
         lines += ["", f"Keypoints in view only ({int(visible['count'].iloc[0])} of {5 * len(frames)}: the true keypoint within "
@@ -125,6 +156,10 @@ def table_markdown(summary: pd.DataFrame, case: str, frames: list[int], visible:
         for name, r in visible.iterrows():
             lines.append(f"| {name} | {r.position:.4f} | {r.z:.2f} | {r.x:.2f} |")
     lines += [
+        "",
+        f"*{TRACK.strip()}*: the keypoints out of view (no vertex of their region seen at t-1 nor at t) taken from the shape of",
+        "frame t-1 and moved with the hand that holds them (HFM's hand term), the others detected. The shape of t-1 is the",
+        "true one here (as for the retrain), so these rows are tracking with an exact estimate; not in the paper.",
         "",
         "The paper's units are its simulator's (its real tie1 data measures 0.2469 m per unit, so its",
         "0.028 would be about 0.007 m if it used the same units; it does not say). Angles compare directly.",
@@ -163,10 +198,17 @@ def run(
     net, _, _ = load_checkpoint(model_dir / "initial.pt")
     rows, poses, retrains = [], {}, []
 
+    track = tracker(cfg, test)
+
     def score(method: str, detector: KeypointDetector, t: int) -> None:
-        err, poses[method, t] = _errors(detector, clouds[t], truths[t], test.hands[t])
-        for k in range(len(seen[t])):
-            rows.append({"method": method, "frame": t, "keypoint": k, "visible": bool(seen[t][k]), **{n: float(e[k]) for n, e in err.items()}})
+        poses[method, t] = _detect(detector, clouds[t], test.hands[t])
+        tracked = track(t, poses[method, t])
+        poses[method + TRACK, t] = tracked.poses
+        for name, source in ((method, [DETECTED] * len(seen[t])), (method + TRACK, tracked.source)):
+            err = pose_errors(poses[name, t], truths[t])
+            for k in range(len(seen[t])):
+                rows.append({"method": name, "frame": t, "keypoint": k, "visible": bool(seen[t][k]), "source": source[k],
+                             **{n: float(e[k]) for n, e in err.items()}})
 
     with KeypointTrainer(cfg, tpl, recording_camera(truth)) as trainer:
         initial = trainer.detector(net)
@@ -192,7 +234,7 @@ def run(
             real = evaluate_tie1(cfg, Path(ev.real), {"Initial": initial, "RS": rs, "Iterative (last)": trainer.detector(current)})
     per_keypoint = pd.DataFrame(rows)
     per_frame = per_keypoint.groupby(["method", "frame"], as_index=False)[["position", "z", "x"]].mean()
-    order = ["Iterative", "RS", "Initial"]
+    order = METHODS + [m + TRACK for m in METHODS]
     summary = per_keypoint.groupby("method")[["position", "z", "x"]].mean().loc[order]
     vis = per_keypoint[per_keypoint.visible]
     visible = vis.groupby("method")[["position", "z", "x"]].mean().loc[order].assign(count=vis.groupby("method").size().loc[order])
@@ -204,10 +246,10 @@ def run(
     for t in frames:
         f = seg.frames[t]
         cam = frame_camera(seg.calibration, f)
-        for m in ("Iterative", "RS"):
+        for m in ("Iterative", "Iterative" + TRACK, "RS"):
             r = per_frame[(per_frame.method == m) & (per_frame.frame == t)].iloc[0]
             tiles.append((*keypoint_view(f, cam, poses[m, t], truths[t]), f"{m} frame {t}: {100 * r.position:.1f} cm, z {r.z:.0f}, x {r.x:.0f} deg"))
-    write_png(out / "table3.png", contact_sheet(closeups(tiles, shared_window=False), 2))
+    write_png(out / "table3.png", contact_sheet(closeups(tiles, shared_window=False), 3))
     if real is not None:
         real = write_tie1(cfg, real, out)
     metrics = {
