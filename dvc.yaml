@@ -183,7 +183,8 @@ stages:
       - camera
       - render
       - keypoints
-      - mesh_sequence.hfm
+      - mesh_sequence.hfm.hand             # the hand's points and the tracked rows' hand term
+      - mesh_sequence.hfm.keypoint_radius  # the tracked rows' keypoint regions
     outs:
       - models/keypoints/table3
       - reports/table3:

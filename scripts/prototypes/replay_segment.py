@@ -111,6 +111,18 @@ Variants:
         9fc353f's stored starts, stored -> variant, m): knot-2 0.0245 -> 0.0229, fold-0 0.0639 ->
         0.0606, ring_lift-0 0.0115 -> 0.0118, flip-0 0.0099 -> 0.0107: two up, two down, inside
         the perturbation spread; not adopted.
+    kp_through: the pipeline's gate, except that a detection whose region frame t's cloud does
+        not see on Y_{t-1} is kept when frame t's depth lies more than ``--margin`` behind at least
+        ``--share`` of the region's vertices (the camera sees past where the estimate has the
+        cloth: the estimate is wrong there, the cloth is not hidden) and the detection lies within
+        ``hand.seen_distance`` of the cloud and no vertex of the region is held by the hand (the
+        hand term carries held cloth; a detection there is the net's guess). Why (2026-12-18, session 25, stored Ours of the knot):
+        keypoint 3's detections are 0.9-2.2 cm off in frames 20-35 while the estimate's keypoint 3
+        drifts to 9-14 cm, and ``gate_unseen`` drops them at 20-21 (the estimate's region is
+        seen through), then ``keypoint_max_jump`` from 29. Measured (Ours; stored start, then
+        ``--perturb`` seeds 1 and 2; pipeline -> variant, m): knot-2 0.0244 / 0.0291 / 0.0307 ->
+        0.0237 / 0.0278 / 0.0295; knot-3 0.0515 -> 0.0514, knot-4 0.0721 -> 0.0721 (stored starts).
+        Without the "none held" condition knot-2 0.0273. Not adopted (docs/real2sim.md).
     hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
         nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
         0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.
@@ -427,6 +439,43 @@ def main() -> None:
             return out
 
         hfm.gate_keypoints = gate_keypoints
+    elif a.variant == "kp_through":
+        from scipy.spatial import cKDTree as _Tree
+
+        grasp_of = hfm.hand_grasp
+        fs["held"] = np.zeros(0, np.int64)
+
+        def hand_grasp(mesh, motion, held, params):
+            fs["held"], targets = grasp_of(mesh, motion, held, params)
+            return fs["held"], targets
+
+        hfm.hand_grasp = hand_grasp
+
+        def gate_keypoints(mesh, tpl, poses, matches, params, cloud=None):
+            """The pipeline's gate; an unseen region seen through, none of it held by the hand,
+            keeps an on-cloud detection."""
+            taken = hfm.matched_vertices(mesh, matches, params)[0]
+            seen = None if cloud is None else hfm.seen_vertices(mesh, cloud, params.hand.seen_distance)
+            through = seen_through(mesh, fs["frame"])
+            on_cloud = np.zeros(len(poses), bool)
+            if cloud is not None and len(cloud):
+                ok = np.isfinite(poses[:, :3, 3]).all(axis=1)
+                on_cloud[ok] = _Tree(cloud).query(poses[ok, :3, 3])[0] <= params.hand.seen_distance
+            out = np.array(poses, np.float64, copy=True)
+            log_row = []
+            for k, kv in enumerate(tpl.keypoints):
+                region = tpl.grasp_region(int(kv), params.keypoint_radius)
+                if np.isin(region, taken).any():
+                    out[k] = np.nan
+                elif seen is not None and not seen[region].any():
+                    keep = through[region].mean() >= a.share and on_cloud[k] and not np.isin(region, fs["held"]).any()
+                    log_row.append((k, round(float(through[region].mean()), 2), bool(on_cloud[k]), keep))
+                    if not keep:
+                        out[k] = np.nan
+            fs["drops"].append((fs["frame"].index, log_row))
+            return out
+
+        hfm.gate_keypoints = gate_keypoints
     elif a.variant == "relax":
         step = hfm.hfm_step
 
@@ -691,6 +740,8 @@ def main() -> None:
         log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
     if a.variant == "oracle_matches":
         log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")
+    if a.variant == "kp_through":
+        log(f"RESULT kp_through unseen regions (frame, [(keypoint, share seen through, on cloud, kept)]): {fs['drops']}")
     if a.variant in ("kp_agree", "kp_frame"):
         log(f"RESULT {a.variant} matched regions (frame, [(keypoint, detection to match-implied m, used)]): {fs['drops']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
