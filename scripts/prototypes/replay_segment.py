@@ -193,6 +193,8 @@ def main() -> None:
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
     ap.add_argument("--hidden-margin", default="params", help="override mesh_sequence.hfm.hand.hidden_margin (m, or 'null')")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a top-level mesh_sequence.hfm setting, e.g. max_controls=80 (YAML value)")
     ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
     ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
@@ -598,6 +600,10 @@ def main() -> None:
     st = segment_start(a.key, a.method)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
         st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held"))
+    if a.set:
+        import yaml
+
+        params = params.model_validate(params.model_dump() | {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)})
     if a.hidden_margin != "params":
         margin = None if a.hidden_margin == "null" else float(a.hidden_margin)
         params = params.model_copy(update={"hand": params.hand.model_copy(update={"hidden_margin": margin})})
