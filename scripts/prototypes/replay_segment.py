@@ -123,6 +123,12 @@ Variants:
         ``--perturb`` seeds 1 and 2; pipeline -> variant, m): knot-2 0.0244 / 0.0291 / 0.0307 ->
         0.0237 / 0.0278 / 0.0295; knot-3 0.0515 -> 0.0514, knot-4 0.0721 -> 0.0721 (stored starts).
         Without the "none held" condition knot-2 0.0273. Not adopted (docs/real2sim.md).
+    kp_through_all: as kp_through, and such a detection (seen-through region, on the cloud, not
+        held) also skips the match gate and ``keypoint_max_jump``: the estimate is what is wrong.
+        Measured 2026-12-18 (Ours, knot-2, stored start / --perturb 1 / 2, m): 0.0253 / 0.0260 /
+        0.0232 (pipeline 0.0244 / 0.0291 / 0.0307); chained through knot-3 and knot-4 (--save,
+        --start) the stored-start draw loses (frames 13-74 0.0521 against 0.0500), seed 2 gains
+        (0.0501 against 0.0572). Not adopted (docs/real2sim.md).
     hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
         nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
         0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.
@@ -441,7 +447,7 @@ def main() -> None:
             return out
 
         hfm.gate_keypoints = gate_keypoints
-    elif a.variant == "kp_through":
+    elif a.variant in ("kp_through", "kp_through_all"):
         from scipy.spatial import cKDTree as _Tree
 
         grasp_of = hfm.hand_grasp
@@ -465,12 +471,17 @@ def main() -> None:
                 on_cloud[ok] = _Tree(cloud).query(poses[ok, :3, 3])[0] <= params.hand.seen_distance
             out = np.array(poses, np.float64, copy=True)
             log_row = []
+            fs["free"] = set()
             for k, kv in enumerate(tpl.keypoints):
                 region = tpl.grasp_region(int(kv), params.keypoint_radius)
-                if np.isin(region, taken).any():
+                free = through[region].mean() >= a.share and on_cloud[k] and not np.isin(region, fs["held"]).any()
+                if a.variant == "kp_through_all" and free:
+                    fs["free"].add(k)  # neither the match gate nor the jump limit
+                    log_row.append((k, round(float(through[region].mean()), 2), True, True))
+                elif np.isin(region, taken).any():
                     out[k] = np.nan
                 elif seen is not None and not seen[region].any():
-                    keep = through[region].mean() >= a.share and on_cloud[k] and not np.isin(region, fs["held"]).any()
+                    keep = free
                     log_row.append((k, round(float(through[region].mean()), 2), bool(on_cloud[k]), keep))
                     if not keep:
                         out[k] = np.nan
@@ -478,6 +489,21 @@ def main() -> None:
             return out
 
         hfm.gate_keypoints = gate_keypoints
+        goals_of = hfm.keypoint_goals
+        fs["free"] = set()
+
+        def keypoint_goals(mesh, tpl, poses, params, use_frames):
+            """kp_through_all: the kept seen-through detections skip the jump limit."""
+            free = sorted(fs["free"])
+            if not free:
+                return goals_of(mesh, tpl, poses, params, use_frames)
+            rest, only = np.array(poses, np.float64, copy=True), np.full_like(np.asarray(poses, np.float64), np.nan)
+            rest[free], only[free] = np.nan, np.asarray(poses, np.float64)[free]
+            r1 = goals_of(mesh, tpl, rest, params, use_frames)
+            r2 = goals_of(mesh, tpl, only, params.model_copy(update={"keypoint_max_jump": np.inf}), use_frames)
+            return tuple(x + y for x, y in zip(r1, r2))
+
+        hfm.keypoint_goals = keypoint_goals
     elif a.variant == "relax":
         step = hfm.hfm_step
 
@@ -746,8 +772,8 @@ def main() -> None:
         log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
     if a.variant == "oracle_matches":
         log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")
-    if a.variant == "kp_through":
-        log(f"RESULT kp_through unseen regions (frame, [(keypoint, share seen through, on cloud, kept)]): {fs['drops']}")
+    if a.variant in ("kp_through", "kp_through_all"):
+        log(f"RESULT {a.variant} unseen regions (frame, [(keypoint, share seen through, on cloud, kept)]): {fs['drops']}")
     if a.variant in ("kp_agree", "kp_frame"):
         log(f"RESULT {a.variant} matched regions (frame, [(keypoint, detection to match-implied m, used)]): {fs['drops']}")
     if a.variant in ("free_space", "free_space_cmp", "kp_after_hand"):
