@@ -128,7 +128,8 @@ Variants:
         Measured 2026-12-18 (Ours, knot-2, stored start / --perturb 1 / 2, m): 0.0253 / 0.0260 /
         0.0232 (pipeline 0.0244 / 0.0291 / 0.0307); chained through knot-3 and knot-4 (--save,
         --start) the stored-start draw loses (frames 13-74 0.0521 against 0.0500), seed 2 gains
-        (0.0501 against 0.0572). Not adopted (docs/real2sim.md).
+        (0.0501 against 0.0572), seed 1 gains (0.0518 against 0.0529). Not adopted yet
+        (docs/real2sim.md).
     hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
         nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
         0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.
