@@ -22,7 +22,7 @@ from tiebot.nets.keypoint_train import load_checkpoint
 from tiebot.perception.flow import TwoWayFlow
 from tiebot.perception.hand import hand_motion
 from tiebot.perception.keypoints import KeypointDetector
-from tiebot.real2sim.keypoint_track import held_along, track_keypoints
+from tiebot.real2sim.keypoint_track import held_sets, track_keypoints
 from tiebot.stages.keypoint_table import load_test_set
 
 
@@ -46,6 +46,8 @@ def main() -> None:
     sources = {"truth": {t: true_shape(test.truth_template, test.truth, t, tpl) for t in range(last)},
                "hfm": {t: hfm_mesh(a.meshes, t) for t in range(1, last)}}
     sources["hfm"][0] = sources["truth"][0]  # frame 0 is the alignment's; only the tracked frames matter
+    after = {src: held_sets([shapes[u - 1] for u in range(1, last)], [motions[u] for u in range(1, last)], hp)
+             for src, shapes in sources.items()}  # after[src][t - 2]: what the hand holds after frame t-1
     rows = []
     for name, ckpt in (("Iterative", None), ("RS", "rs.pt"), ("Initial", "../initial.pt")):
         for t in test.frames:
@@ -56,7 +58,7 @@ def main() -> None:
             for k, e in enumerate(pose_errors(kp.poses, test.truths[t])["position"]):
                 row[k]["detected"] = e
             for src, shapes in sources.items():
-                held = held_along([shapes[u - 1] for u in range(1, t)], [motions[u] for u in range(1, t)], hp)
+                held = after[src][t - 2] if t >= 2 else None
                 tr = track_keypoints(kp.poses, shapes[t - 1], tpl, test.clouds[t][0], motions[t], hp, held)
                 err = pose_errors(tr.poses, test.truths[t])
                 for k in range(5):

@@ -63,7 +63,7 @@ def track_keypoints(detected: np.ndarray, prev: np.ndarray, tpl: ClothTemplate, 
             out-of-view keypoints are still told).
         params: HFM settings (``keypoint_radius`` and ``hand``), the same as the fit's.
         held: vertices the hand held after frame t-1 (the previous call's ``held``, or
-            :func:`held_along`); None: none.
+            :func:`held_sets`); None: none.
 
     Raises:
         ValueError: ``detected`` does not have one pose per key vertex, or ``prev`` not one
@@ -100,15 +100,22 @@ def track_keypoints(detected: np.ndarray, prev: np.ndarray, tpl: ClothTemplate, 
     return TrackedKeypoints(out, source, held)
 
 
-def held_along(shapes, motions, params: HFMParams) -> np.ndarray:
-    """The vertices the hand holds after the last of a run of frames, as HFM's loop carries them.
+def held_sets(shapes, motions, params: HFMParams) -> list[np.ndarray]:
+    """The vertices the hand holds after each frame of a run, as HFM's loop carries them.
 
     Args:
         shapes: Y_{t-1} (V, 3) m for each frame t of the run, in order.
         motions: the hand from t-1 to t for the same frames (:class:`HandMotion`).
         params: HFM settings (``hand``).
     """
-    held = np.zeros(0, np.int64)
+    held, out = np.zeros(0, np.int64), []
     for prev, motion in zip(shapes, motions, strict=True):
         held, _ = hand_grasp(np.asarray(prev, np.float64), motion, held, params.hand)
-    return held
+        out.append(held)
+    return out
+
+
+def held_along(shapes, motions, params: HFMParams) -> np.ndarray:
+    """The vertices the hand holds after the last frame of a run (none for an empty run)."""
+    sets = held_sets(shapes, motions, params)
+    return sets[-1] if sets else np.zeros(0, np.int64)

@@ -47,7 +47,7 @@ from tiebot.perception.flow import TwoWayFlow
 from tiebot.perception.hand import frame_hand, hand_motion
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
-from tiebot.real2sim.keypoint_track import DETECTED, TrackedKeypoints, held_along, track_keypoints
+from tiebot.real2sim.keypoint_track import DETECTED, TrackedKeypoints, held_sets, track_keypoints
 from tiebot.render.camera import PinholeCamera, frame_camera
 from tiebot.render.views import closeups, contact_sheet, write_png
 from tiebot.stages.keypoints import frame_cloud, keypoint_view, recording_camera
@@ -127,7 +127,9 @@ def tracker(cfg: Config, test: HeldOutFrames):
     except ValueError as e:
         raise RecordingError(f"{seg.path}: {e}") from e
     shapes = [true_shape(test.truth_template, test.truth, t, tpl) for t in range(last)]
-    held = {t: held_along(shapes[: t - 1], [motions[u] for u in range(1, t)], hfm) for t in test.frames}
+    # One pass of the hand term over frames 1 .. last-1; after[t - 2] is what it holds after t-1.
+    after = held_sets(shapes[: last - 1], [motions[u] for u in range(1, last)], hfm)
+    held = {t: after[t - 2] if t >= 2 else np.zeros(0, np.int64) for t in test.frames}
 
     def track(t: int, detected: np.ndarray) -> TrackedKeypoints:
         return track_keypoints(detected, shapes[t - 1], tpl, test.clouds[t][0], motions[t], hfm, held[t])
