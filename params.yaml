@@ -207,6 +207,8 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
     cloud_points: 3000
     cloud_controls: 8     # cloud points the mesh does not explain, pulled per frame; knot-2 w/o KP: 0.0914 m with 0, 0.029-0.030 m with 4, 8 or 16
     cloud_distance: 0.02  # m: farther from the mesh surface than this is unexplained (1 or 2 cm: same within 1.4 mm)
+    max_strain: 0.05      # two controls' targets farther apart than 1.05 x their rest distance + strain_tol stretch the tie: the one in most such pairs is dropped, a cloud control takes a vertex that can reach (knot chained 0.050 -> 0.029 m; docs/real2sim.md)
+    strain_tol: 0.01      # m
     hand:                 # the hand term: cloth the hand holds out of view moves with the hand's points (tiebot/perception/hand.py)
       min_height: 0.015   # m above the table (z = 0): a non-cloth point higher than this, lower than max_height and within reach of the cloth is the hand
       max_height: 0.6

@@ -387,6 +387,10 @@ class HFMConfig(_Strict):
     cloud_points: int = Field(3000, ge=100)
     cloud_controls: int = Field(8, ge=0, description="cloud points the mesh does not explain, pulled per frame (farthest-point spread); 0: off")
     cloud_distance: float = Field(0.02, gt=0, description="a cloud point farther than this from the mesh surface is unexplained")
+    max_strain: float | None = Field(
+        0.05, ge=0, description="two controls whose targets lie farther apart than (1 + max_strain) x their rest distance "
+        "+ strain_tol would stretch the cloth: the control in the most such pairs is dropped until none is (None: off)")
+    strain_tol: float = Field(0.01, ge=0, description="m allowed beyond max_strain between two controls' targets (the matches' noise)")
     hand: HandConfig = Field(default_factory=HandConfig, description="the hand term: cloth the hand holds out of view moves with it")
 
 

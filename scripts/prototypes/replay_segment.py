@@ -128,8 +128,17 @@ Variants:
         Measured 2026-12-18 (Ours, knot-2, stored start / --perturb 1 / 2, m): 0.0253 / 0.0260 /
         0.0232 (pipeline 0.0244 / 0.0291 / 0.0307); chained through knot-3 and knot-4 (--save,
         --start) the stored-start draw loses (frames 13-74 0.0521 against 0.0500), seed 2 gains
-        (0.0501 against 0.0572), seed 1 gains (0.0518 against 0.0529). Not adopted yet
-        (docs/real2sim.md).
+        (0.0501 against 0.0572), seed 1 gains (0.0518 against 0.0529); seed 3 (2026-12-18,
+        session 26) loses (0.0283 / 0.0685 / 0.0674 against 0.0248 / 0.0604 / 0.0691 over knot-2..4,
+        frame-weighted 0.0545 against 0.0516): 2 of 4 draws, mean -0.8 mm. Not adopted.
+    (inextensible, measured 2026-12-18 and removed: the controls whose targets would stretch the
+        tie are dropped, and a cloud control takes the nearest vertex that can reach its point;
+        adopted as ``hfm.max_strain`` / ``strain_tol``, so the pipeline now does it and
+        ``--set max_strain=null`` gives the loop before. Its other forms, measured: every cloud
+        control checked and dropped like the rest (fold-0 0.0667 -> 0.1282 m: the lifted half
+        left behind), cloud controls not checked at all (knot-3 chained 0.0501 / 0.0552 against
+        0.0208 / 0.0217 checked), a retarget with no distance limit (knot-3 0.0541), and 10
+        free steps after the fit (``relax``, knot chained 0.0391 against 0.0328); docs/real2sim.md.)
     hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
         nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
         0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.

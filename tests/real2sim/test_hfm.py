@@ -9,7 +9,8 @@ from tiebot.config import Config
 from dataclasses import replace
 
 from tiebot.perception.hand import HandMotion
-from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hand_grasp, match_controls,
+from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hand_grasp, hfm_step,
+                                 inextensible_controls, match_controls,
                                  surface_samples)
 
 
@@ -96,9 +97,13 @@ def test_a_keypoint_pulled_through_held_cloth_is_dropped(world):
     poses[2, 0, 3] += 0.06
     near = np.nonzero(np.linalg.norm(rest[:, :2] - poses[2, :2, 3], axis=1) < 0.04)[0]
     frame = FrameInput(1, cloud_of(tpl, rest), np.zeros((3000, 3)), np.c_[np.zeros((len(near), 4)), rest[near], rest[near]])
-    params = HFMParams(settle_steps=40, keypoint_max_jump=0.2)
     detect = lambda p, c: poses  # noqa: E731
     ungated = replace(METHODS["no_lf"], gate_keypoints=False)  # the guard alone (the gate might drop it first)
+    # The stretch check alone drops it too: its target is 6 cm from matches 2-4 cm away on the cloth.
+    checked = list(estimate(sim, tpl, [frame], rest, replace(ungated, keep_topology=False),
+                            HFMParams(settle_steps=40, keypoint_max_jump=0.2), detect=detect))[0]
+    assert checked.intersections == 0 and checked.keypoints_used == 4 and checked.controls == len(near)
+    params = HFMParams(settle_steps=40, keypoint_max_jump=0.2, max_strain=None)  # the guard alone from here on
     unguarded = list(estimate(sim, tpl, [frame], rest, replace(ungated, keep_topology=False), params, detect=detect))[0]
     assert unguarded.intersections > 10 and unguarded.keypoints_used == 5
     guarded = list(estimate(sim, tpl, [frame], rest, ungated, params, detect=detect))[0]
@@ -118,7 +123,7 @@ def test_a_keypoint_on_matched_cloth_is_not_used(world):
     held = np.nonzero(np.linalg.norm(rest - rest[kv], axis=1) < 0.03)[0]
     matches = np.c_[np.zeros((len(held), 4)), rest[held], rest[held]]
     frame = FrameInput(1, cloud_of(tpl, rest), np.zeros((3000, 3)), matches)
-    params = HFMParams(settle_steps=40)
+    params = HFMParams(settle_steps=40, max_strain=None)  # the gate alone: the stretch check would drop it too
     detect = lambda p, c: poses  # noqa: E731
     moved = {}
     for gate in (True, False):
@@ -348,3 +353,71 @@ def test_a_frame_with_hand_points_passes_them_to_the_detector(world):
               FrameInput(2, cloud_of(tpl, rest), np.zeros((3000, 3)), None, hand_points=hand)]
     list(estimate(sim, tpl, frames, rest, METHODS["no_fm"], HFMParams(settle_steps=5, max_retrains=0), detect=detect))
     assert seen[0] == () and seen[-1] == (hand,)
+
+
+def test_a_control_that_would_stretch_the_cloth_is_dropped():
+    rest = np.c_[np.arange(5) * 0.1, np.zeros(5), np.zeros(5)]
+    moved = rest + [0.03, 0.02, 0.0]  # the strip moved as a whole: every control kept
+    assert inextensible_controls(rest, moved, 0.05, 0.01).all()
+    bunched = rest * [0.5, 1.0, 1.0]  # closer together than at rest: cloth can buckle, nothing dropped
+    assert inextensible_controls(rest, bunched, 0.05, 0.01).all()
+    # The middle one pulled 8 cm aside: 12.8 cm from its neighbours, which are 10 cm away at rest.
+    out = moved.copy()
+    out[2] += [0.0, 0.08, 0.0]
+    np.testing.assert_array_equal(inextensible_controls(rest, out, 0.05, 0.01), [True, True, False, True, True])
+    assert inextensible_controls(rest, out, 0.5, 0.01).all()  # within a looser strain
+
+
+def _strain(tpl, positions):
+    e = tpl.edges
+    return np.linalg.norm(positions[e[:, 0]] - positions[e[:, 1]], axis=1) / np.linalg.norm(
+        tpl.vertices[e[:, 0]] - tpl.vertices[e[:, 1]], axis=1)
+
+
+def test_a_misplaced_match_does_not_stretch_the_fit(world):
+    """Matches hold the tie still but one drags a vertex of the middle 8 cm aside: pinned, it
+    stretches the cloth around it; with ``max_strain`` it conflicts with its neighbours and is
+    dropped, and the fit keeps the tie's length."""
+    _, tpl, sim, rest = world
+    body = tpl.midline[::4]
+    starts, ends = rest[body].copy(), rest[body].copy()
+    bad = len(body) // 2
+    ends[bad] += [0.0, 0.08, 0.0]
+    matches = np.c_[np.zeros((len(body), 4)), starts, ends]
+    sw = replace(METHODS["no_kp"], use_cloud=False, use_hand=False)
+    params = HFMParams(settle_steps=20, max_controls=len(body))
+    tight, n_tight, _, _ = hfm_step(sim, tpl, rest, matches, None, sw, params.model_copy(update={"max_strain": 0.05}))
+    assert HFMParams().max_strain is not None  # on by default
+    loose, n_loose, _, _ = hfm_step(sim, tpl, rest, matches, None, sw, params.model_copy(update={"max_strain": None}))
+    assert n_loose == len(body) and n_tight == len(body) - 1
+    assert _strain(tpl, loose).max() > 1.5
+    assert _strain(tpl, tight).max() < 1.1
+    assert np.linalg.norm(tight - rest, axis=1).max() < 0.01
+
+
+def test_a_cloud_control_pulls_cloth_that_can_reach_its_point(world):
+    """A match holds the middle of the tie still; a cloud point the mesh does not explain lies
+    10 cm to the side of the cloth 5 cm along. The nearest vertex cannot reach it without
+    stretching the cloth from the held one; the cloud control takes the nearest vertex that can
+    (far enough along the tie), within ``max_displacement``, or none."""
+    from tiebot.real2sim.hfm import _inextensible
+
+    _, tpl, _, rest = world
+    m = int(tpl.midline[len(tpl.midline) // 2])
+    point = rest[m] + [0.05, 0.10, 0.0]
+    nearest = int(np.argmin(np.linalg.norm(rest - point, axis=1)))
+    params = HFMParams()
+    *_, verts, targets, keep = _inextensible(tpl, rest, [], [], [], [m, nearest], [rest[m], point], 1, params)
+    assert keep.all() and verts[0] == m and verts[1] != nearest
+    w = verts[1]
+    reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[:, :2] - tpl.vertices[m, :2], axis=1) + params.strain_tol
+    can = np.nonzero(reach >= np.linalg.norm(point - rest[m]))[0]
+    can = can[can != m]
+    assert w == can[np.argmin(np.linalg.norm(rest[can] - point, axis=1))]
+    assert np.linalg.norm(tpl.vertices[w] - tpl.vertices[m]) > np.linalg.norm(tpl.vertices[nearest] - tpl.vertices[m])
+    # Off: the nearest vertex, as cloud_controls chose it.
+    *_, verts, _, keep = _inextensible(tpl, rest, [], [], [], [m, nearest], [rest[m], point], 1, params.model_copy(update={"max_strain": None}))
+    assert keep.all() and verts[1] == nearest
+    # Nothing within max_displacement can reach it: dropped.
+    *_, keep = _inextensible(tpl, rest, [], [], [], [m, nearest], [rest[m], point], 1, params.model_copy(update={"max_displacement": 0.08}))
+    np.testing.assert_array_equal(keep, [True, False])

@@ -31,6 +31,15 @@ For frame t, from the estimate Y_{t-1}:
   cloud sees a vertex of its region on Y_{t-1}: the detector guesses where the cloth is
   hidden, and 22 of the 26 hidden-region detections Table 2's runs used were farther from the
   truth than Y_{t-1}'s own keypoint (docs/real2sim.md);
+* **no stretch** (``max_strain``, not in the paper): pinned vertices move kinematically, so two
+  controls whose targets lie farther apart than the cloth between them can reach stretch it,
+  and the stretch stays (the next frame's controls start from it). A control whose target is
+  farther from another's than ``(1 + max_strain)`` times their rest distance plus
+  ``strain_tol`` is in conflict with it; the control in the most conflicts is dropped, again
+  until none is (:func:`inextensible_controls`). Key regions, matches and the hand's controls
+  are checked so; each cloud control then pulls the vertex nearest its point that can reach it
+  without stretching the cloth, not simply the nearest (:func:`_inextensible`). Measured: the knot's narrow half was 8-53 %
+  longer than the tie from frame 21 on, and its error came from there (docs/real2sim.md);
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
@@ -251,6 +260,85 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     return held, mesh[held] + disp
 
 
+def inextensible_controls(rest: np.ndarray, targets: np.ndarray, max_strain: float, tol: float) -> np.ndarray:
+    """(C,) which controls to keep so that no two targets stretch the cloth between them.
+
+    Args:
+        rest: the controls' vertices in the flat template (C, 3), m: on a flat, convex
+            template the straight distance between two is their geodesic rest distance.
+        targets: where the controls are to go (C, 3), m.
+        max_strain: allowed relative stretch between two targets.
+        tol: m allowed beyond it (the targets' noise).
+
+    Two controls conflict when their targets lie more than ``(1 + max_strain) * rest + tol``
+    apart: the cloth cannot reach, and the pinned vertices would stretch it. The control in the
+    most conflicts (ties: the larger summed excess) is dropped, and so on until none is left: a
+    misplaced control conflicts with the many right ones around it, each of those only with it.
+    (Greedy, as an outlier rejection on pairwise consistency: a maximum clique would be exact
+    but is exponential in the worst case.)
+    """
+    rest, targets = np.asarray(rest, np.float64), np.asarray(targets, np.float64)
+    g = np.linalg.norm(rest[:, None] - rest[None], axis=-1)
+    excess = np.clip(np.linalg.norm(targets[:, None] - targets[None], axis=-1) - (1 + max_strain) * g - tol, 0, None)
+    keep = np.ones(len(rest), bool)
+    while True:
+        bad = (excess > 0) & keep[:, None] & keep[None]
+        count = bad.sum(axis=1)
+        if not count.any():
+            return keep
+        over = (excess * bad).sum(axis=1)
+        keep[np.argmax(count + over / (1.0 + over.sum()))] = False  # the summed excess only breaks ties
+
+
+def _inextensible(tpl: ClothTemplate, previous: np.ndarray, regions, centres, goals, verts, targets, checked: int,
+                  params: HFMParams, cloud_drop: np.ndarray = ()):
+    """The controls of one fit made consistent with a cloth that cannot stretch.
+
+    Key regions (by their key vertices) and the first ``checked`` of ``verts`` / ``targets``
+    (matches and the hand) are filtered by :func:`inextensible_controls`. Each of the rest (the
+    cloud controls, in order) then pulls, onto its target, the vertex of ``previous`` (Y_{t-1})
+    nearest it among those whose rest distances to every control kept so far allow it, none
+    of them a control, in a key region or in ``cloud_drop``; with none within
+    ``max_displacement``, it is dropped.
+
+    Returns:
+        ``(regions, centres, goals, verts, targets, keep)``: ``keep`` masks the input ``verts``
+        (``verts`` out has the cloud controls' vertices replaced).
+    """
+    verts = np.asarray(verts, np.int64).copy()
+    targets = np.reshape(np.asarray(targets, np.float64), (-1, 3))
+    keep = np.ones(len(verts), bool)
+    if params.max_strain is None:
+        return regions, centres, goals, verts, targets, keep
+    keys = np.array([np.intersect1d(r, tpl.keypoints)[0] for r in regions], np.int64)
+    allv = np.r_[keys, verts[:checked]]
+    allt = np.r_[np.reshape([g.position for g in goals], (-1, 3)), targets[:checked]]
+    ok = inextensible_controls(tpl.vertices[allv], allt, params.max_strain, params.strain_tol)
+    k = ok[:len(keys)]
+    pick = lambda xs: [x for x, y in zip(xs, k) if y]  # noqa: E731
+    keep[:checked] = ok[len(keys):]
+    rest, fixed = list(tpl.vertices[allv[ok]]), list(allt[ok])
+    taken = np.zeros(len(previous), bool)
+    taken[np.r_[allv[ok], np.concatenate(regions) if regions else np.zeros(0, np.int64), np.asarray(cloud_drop, np.int64)]] = True
+    for i in range(checked, len(verts)):
+        free = ~taken
+        if rest:
+            reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[:, None] - np.asarray(rest)[None], axis=-1) + params.strain_tol
+            free &= (np.linalg.norm(targets[i] - np.asarray(fixed), axis=-1)[None] <= reach).all(axis=1)
+        if not free.any():
+            keep[i] = False
+            continue
+        cand = np.nonzero(free)[0]
+        w = int(cand[np.argmin(np.linalg.norm(previous[cand] - targets[i], axis=1))])
+        if np.linalg.norm(previous[w] - targets[i]) >= params.max_displacement:  # as cloud_controls' own choice
+            keep[i] = False
+            continue
+        verts[i], taken[w] = w, True
+        rest.append(tpl.vertices[w])
+        fixed.append(targets[i])
+    return pick(regions), pick(centres), pick(goals), verts, targets, keep
+
+
 def gate_keypoints(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, matches: np.ndarray | None,
                    params: HFMParams, cloud: np.ndarray | None = None) -> np.ndarray:
     """The detected keypoint ``poses`` (K, 4, 4), NaN where a match takes a vertex of the
@@ -308,19 +396,29 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     verts, targets = (np.zeros(0, np.int64), np.zeros((0, 3)))
     if switches.use_matches and matches is not None:
         verts, targets = match_controls(previous, matches, params, exclude=held)
-    n_matches = len(verts)
     cv, ct = np.zeros(0, np.int64), np.zeros((0, 3))
     if switches.use_hand and hand is not None and len(hand[0]):
         # Cloth under a key region or a match is driven by those; the rest of what the hand holds follows the hand.
         keep = ~np.isin(hand[0], np.r_[held, verts, np.asarray(cloud_drop, np.int64)])
         cv, ct = np.asarray(hand[0], np.int64)[keep], np.asarray(hand[1], np.float64)[keep]
+    checked = len(verts) + len(cv)  # matches and the hand: the controls that say which cloth goes where
     if switches.use_cloud and cloud is not None and samples is not None:
         v, t = cloud_controls(previous, cloud, tpl.faces, samples, exclude=np.r_[held, verts, cv],
                               count=params.cloud_controls, distance=params.cloud_distance,
                               max_displacement=params.max_displacement)
         keep = ~np.isin(v, np.asarray(cloud_drop, np.int64))
         cv, ct = np.r_[cv, v[keep]].astype(np.int64), np.r_[ct, t[keep]]
+    n_all = len(verts)
     verts, targets = np.r_[verts, cv].astype(np.int64), np.r_[targets, ct]
+    # Key regions, matches and the hand are checked together: any of them can be the misplaced one. A cloud
+    # control only says that some cloth is at its point: dropped when it stretches the cloth, it left the
+    # fold's lifted half behind (fold-0, stored start: 0.067 -> 0.128 m); it takes instead the nearest vertex
+    # that can reach the point (0.027 m), often one farther along the tie, as the cloth that slid there.
+    regions, centres, goals, verts, targets, keep = _inextensible(tpl, previous, regions, centres, goals, verts, targets,
+                                                                  checked, params, cloud_drop)
+    n_matches = int(keep[:n_all].sum())
+    cv = verts[n_all:][keep[n_all:]]
+    verts, targets = verts[keep], targets[keep]
     grasps, poses = [], []
     for region, c, g in zip(regions, centres, goals):
         grasps.append(sim.grasp(region, centre=c))
