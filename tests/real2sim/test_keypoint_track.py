@@ -9,7 +9,7 @@ from tiebot.cloth.template import make_tie
 from tiebot.config import Config
 from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hfm import HFMParams, surface_samples
-from tiebot.real2sim.keypoint_track import CARRIED, DETECTED, KEPT, held_along, held_sets, track_keypoints
+from tiebot.real2sim.keypoint_track import CARRIED, DETECTED, KEPT, held_sets, track_keypoints
 
 
 @pytest.fixture(scope="module")
@@ -74,16 +74,16 @@ def test_the_held_set_carries_over_frames_as_in_hfm(tie):
     cloud = cloud_without(tpl, rest, tip)
     hand = rest[tip] + [0.0, 0.0, 0.02]
     step = HandMotion(hand, hand, cloud)
-    held = held_along([rest, rest], [step, step], params)
+    held = held_sets([rest, rest], [step, step], params)[-1]
     near = np.linalg.norm(rest - rest[tpl.keypoints[-1]], axis=1) < 0.05  # the tip and the faces' other corners
     assert set(np.nonzero(tip)[0]) <= set(held) <= set(np.nonzero(near)[0])
-    assert len(held_along([rest, rest], [step, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud)], params)) == 0
+    assert len(held_sets([rest, rest], [step, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud)], params)[-1]) == 0
     # One pass gives the held set after every frame: held, held, let go.
     gone = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud)
     sets = held_sets([rest, rest, rest], [step, step, gone], params)
     np.testing.assert_array_equal(sets[0], sets[1])
     np.testing.assert_array_equal(sets[1], held)
-    assert len(sets[2]) == 0 and len(held_along([], [], params)) == 0
+    assert len(sets[2]) == 0 and held_sets([], [], params) == []
 
 
 def test_bad_shapes_name_what_is_wrong(tie):

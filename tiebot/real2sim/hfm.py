@@ -314,29 +314,25 @@ def _inextensible(tpl: ClothTemplate, previous: np.ndarray, regions, centres, go
     allv = np.r_[keys, verts[:checked]]
     allt = np.r_[np.reshape([g.position for g in goals], (-1, 3)), targets[:checked]]
     ok = inextensible_controls(tpl.vertices[allv], allt, params.max_strain, params.strain_tol)
-    k = ok[:len(keys)]
-    pick = lambda xs: [x for x, y in zip(xs, k) if y]  # noqa: E731
     keep[:checked] = ok[len(keys):]
-    rest, fixed = list(tpl.vertices[allv[ok]]), list(allt[ok])
+    # reach[v, k]: how far control k's target may lie from where vertex v goes; a column per control kept.
+    reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[:, None] - tpl.vertices[allv[ok]][None], axis=-1) + params.strain_tol
+    fixed = allt[ok]
     taken = np.zeros(len(previous), bool)
     taken[np.r_[allv[ok], np.concatenate(regions) if regions else np.zeros(0, np.int64), np.asarray(cloud_drop, np.int64)]] = True
     for i in range(checked, len(verts)):
-        free = ~taken
-        if rest:
-            reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[:, None] - np.asarray(rest)[None], axis=-1) + params.strain_tol
-            free &= (np.linalg.norm(targets[i] - np.asarray(fixed), axis=-1)[None] <= reach).all(axis=1)
-        if not free.any():
-            keep[i] = False
-            continue
+        free = ~taken & (np.linalg.norm(targets[i] - fixed, axis=-1)[None] <= reach).all(axis=1)
         cand = np.nonzero(free)[0]
-        w = int(cand[np.argmin(np.linalg.norm(previous[cand] - targets[i], axis=1))])
-        if np.linalg.norm(previous[w] - targets[i]) >= params.max_displacement:  # as cloud_controls' own choice
+        w = int(cand[np.argmin(np.linalg.norm(previous[cand] - targets[i], axis=1))]) if len(cand) else -1
+        if w < 0 or np.linalg.norm(previous[w] - targets[i]) >= params.max_displacement:  # as cloud_controls' own choice
             keep[i] = False
             continue
         verts[i], taken[w] = w, True
-        rest.append(tpl.vertices[w])
-        fixed.append(targets[i])
-    return pick(regions), pick(centres), pick(goals), verts, targets, keep
+        reach = np.c_[reach, (1 + params.max_strain) * np.linalg.norm(tpl.vertices - tpl.vertices[w], axis=-1) + params.strain_tol]
+        fixed = np.r_[fixed, targets[i][None]]
+    used = ok[:len(keys)]
+    return ([x for x, y in zip(regions, used) if y], [x for x, y in zip(centres, used) if y],
+            [x for x, y in zip(goals, used) if y], verts, targets, keep)
 
 
 def gate_keypoints(mesh: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, matches: np.ndarray | None,

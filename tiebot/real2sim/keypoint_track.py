@@ -113,9 +113,3 @@ def held_sets(shapes, motions, params: HFMParams) -> list[np.ndarray]:
         held, _ = hand_grasp(np.asarray(prev, np.float64), motion, held, params.hand)
         out.append(held)
     return out
-
-
-def held_along(shapes, motions, params: HFMParams) -> np.ndarray:
-    """The vertices the hand holds after the last frame of a run (none for an empty run)."""
-    sets = held_sets(shapes, motions, params)
-    return sets[-1] if sets else np.zeros(0, np.int64)
