@@ -283,35 +283,65 @@ def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
     assert errors["hand"] < 0.5 * errors["no hand"], errors
 
 
-@pytest.mark.parametrize("alone_intersects", [False, True])
-def test_guard_drops_the_keypoint_before_the_cloud_controls_there(world, monkeypatch, alone_intersects):
-    """New intersections at keypoint 2's region, where a cloud control also pulled: the guard
-    first redoes the frame without that keypoint alone, every cloud control kept (a
-    misdetection must not cost its frame the cloud term); only if that still intersects does it
-    also drop the cloud controls there. The fits are stand-ins: the order is what is tested."""
+def _stand_in_guard(world, monkeypatch, added, fitted):
+    """Runs ``_guard`` on stand-in fits: new intersections at keypoint 2's region, where a cloud
+    control and a vertex the hand holds both pulled. Redo k (0: the first fit) has
+    ``added[k]`` more intersections than the frame before and Chamfer ``fitted[k]``.
+    Returns the note, and for each redo its keypoints dropped, cloud and hand switches, and
+    whether the held vertex and the cloud control's vertex may not be controls."""
     from tiebot.real2sim import hfm
 
     _, tpl, sim, rest = world
     kv = int(tpl.keypoints[2])
+    ring = np.unique(tpl.faces[(tpl.faces == kv).any(axis=1)])
+    held, pulled = int(ring[ring != kv][0]), kv
     around = np.nonzero((tpl.faces == kv).any(axis=1))[0]
     calls = []
 
     def fit(sim_, tpl_, prev, matches, kp, sw, params, cloud=None, samples=None, cloud_drop=(), hand=None):
-        calls.append((np.flatnonzero(np.isnan(kp[:, 0, 3])).tolist(), sw.use_cloud, kv in np.asarray(cloud_drop, np.int64)))
-        return rest, 0, 4, np.array([kv])
+        drop = np.asarray(cloud_drop, np.int64)
+        calls.append((None if kp is None else np.flatnonzero(np.isnan(kp[:, 0, 3])).tolist(), sw.use_cloud, sw.use_hand,
+                      held in drop, pulled in drop))
+        return rest + len(calls), 0, 4, np.array([held, pulled])  # each redo's positions tell it apart
 
-    counts = iter([3, 0] if alone_intersects else [0])
     monkeypatch.setattr(hfm, "hfm_step", fit)
-    monkeypatch.setattr(hfm, "self_intersections", lambda p, f: np.array([[around[0], around[1]]]))
-    monkeypatch.setattr(hfm, "count_self_intersections", lambda p, f: next(counts))
+    monkeypatch.setattr(hfm, "self_intersections", lambda p, f: np.array([[around[0], around[1]]] * (1 + added[0])))
+    monkeypatch.setattr(hfm, "count_self_intersections", lambda p, f: 1 + added[int(round(p[0, 0] - rest[0, 0]))])
+    monkeypatch.setattr(hfm, "chamfer", lambda c, p, f, s: (fitted[int(round(p[0, 0] - rest[0, 0]))], 0.0))
     poses = keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
-    first = (rest, 0, 5, np.array([kv]))  # a cloud control at the key vertex
-    _, n, note = hfm._guard(sim, tpl, rest, None, poses, METHODS["ours"], HFMParams(), first, base=0)
-    assert n == 0 and calls[0] == ([2], True, False)
-    if alone_intersects:
-        assert calls[1] == ([2], True, True) and note == "cloud controls there and keypoints 2 dropped"
-    else:
-        assert len(calls) == 1 and note == "keypoints 2 dropped"
+    first = (rest, 0, 5, np.array([held, pulled]))
+    out, n, note = hfm._guard(sim, tpl, rest, None, poses, METHODS["ours"], HFMParams(), first, base=1,
+                              cloud=np.zeros((1, 3)), samples=(), hand=(np.array([held]), rest[[held]]))
+    return note, n, calls, int(round(out[0][0, 0] - rest[0, 0]))
+
+
+def test_guard_tries_every_redo_and_never_drops_the_hand_with_the_cloud_alone(world, monkeypatch):
+    """Each redo drops what its note says: the keypoint there alone; then the cloud control
+    there but not the hand's vertex; then the hand's too; then every cloud control, the hand
+    kept; then the cloud and the hand; then frames; then keypoints. All seven are tried (the
+    first that adds no intersections is not necessarily the best fit)."""
+    note, _, calls, _ = _stand_in_guard(world, monkeypatch, [3, 0, 0, 0, 0, 0, 0, 0], [0.0] + [0.01] * 7)
+    assert calls == [([2], True, True, False, False),  # keypoints 2 dropped
+                     ([2], True, True, False, True),  # cloud controls there
+                     ([2], True, True, True, True),  # cloud and hand controls there
+                     ([2], False, True, False, False),  # every cloud control, the hand kept
+                     ([2], False, False, False, False),  # the cloud and the hand
+                     ([2], False, False, False, False),  # frames too (use_frames is off there)
+                     (None, False, False, False, False)], calls  # keypoints
+    assert note == "keypoints 2 dropped"  # a tie: the earliest
+
+
+@pytest.mark.parametrize("added, fitted, kept, note", [
+    ([3, 0, 0, 0, 0, 0, 0, 0], [0.0, 0.03, 0.02, 0.01, 0.02, 0.005, 0.03, 0.03], 5, "cloud and hand and keypoints 2 dropped"),
+    ([3, 1, 0, 2, 0, 3, 3, 3], [0.0, 0.01, 0.04, 0.01, 0.02, 0.01, 0.01, 0.01], 4, "cloud and keypoints 2 dropped"),
+    ([3, 2, 1, 2, 2, 2, 1, 3], [0.0, 0.01, 0.04, 0.01, 0.01, 0.01, 0.02, 0.01], 6, "cloud and hand, frames and keypoints 2 dropped"),
+    ([1, 2, 2, 2, 2, 2, 2, 2], [0.02] + [0.0] * 7, 0, "kept"),
+])
+def test_guard_keeps_the_best_fit_of_those_adding_fewest_intersections(world, monkeypatch, added, fitted, kept, note):
+    """Of the first fit and its redos, the guard keeps one adding the fewest intersections and,
+    of those, the one nearest the cloud (Chamfer); the first fit only if no redo adds fewer."""
+    got, n, _, which = _stand_in_guard(world, monkeypatch, added, fitted)
+    assert (which, got, n) == (kept, note, 1 + added[kept])
 
 
 def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world):

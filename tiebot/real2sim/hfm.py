@@ -447,18 +447,21 @@ def _keypoints_at(near: np.ndarray, tpl: ClothTemplate, poses: np.ndarray, radiu
 def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, first, base: int, cloud=None, samples=None,
            hand=None):
     """``(fit, intersections, note)``: the fit ``first`` if it has no more self-intersections
-    than ``prev`` (``base``); else the first fit that has none more of: without the keypoints at
-    the new intersections, then also without the cloud controls there, then without any cloud
-    control, then also without keypoint frames, then without keypoints (else the one with the
-    fewest). ``note`` says which ('' for ``first``).
+    than ``prev`` (``base``); else the best of ``first`` and its redos: without the keypoints at
+    the new intersections; also without the cloud controls there; also without the hand's
+    controls there; without any cloud control; without the cloud and the hand; then also
+    without keypoint frames; without keypoints. Best is fewest intersections added, then the
+    smallest symmetric Chamfer distance to ``cloud`` (earlier in that list on a tie). ``note``
+    names the fit kept ('' for ``first`` with none added, 'kept' for ``first`` with some).
 
     Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
-    (or a cloud control on the wrong layer) from pulling its region through a layer; dropping
-    only the keypoints at the intersections keeps the others' pull, and trying that before the
-    cloud controls there keeps the cloud term in frames where a misdetection alone did the harm
-    (until 2026-12-16 both went in one go: a keypoint method lost the cloud term exactly where
-    its detector erred; docs/real2sim.md). The hand's controls count as cloud controls here
-    (both pull single vertices onto points no match vouches for)."""
+    (or a cloud control on the wrong layer) from pulling its region through a layer. Until
+    2026-12-18 the first redo that added none was kept, in that order; which one that is says
+    nothing about the fit: at the fold it dropped the keypoints where dropping the hand too fitted
+    better (fold-0 0.046 -> 0.022 m with the best one), at ring_lift-0 frames 9-14 the
+    cloud controls where dropping the cloud and the hand fitted better (docs/real2sim.md). Keeping
+    the hand's controls whatever the intersections (so keeping a fit that adds some) helped the
+    knot's carried tip but left 170-360 intersecting pairs by knot-4: not done."""
     pairs = self_intersections(first[0], tpl.faces)
     if len(pairs) <= base:
         return first, len(pairs), ""
@@ -467,32 +470,39 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     kept = None if kp is None else np.array(kp, np.float64, copy=True)
     if dropped:
         kept[dropped] = np.nan
-    named = ",".join(map(str, dropped))
-    cloud_used = len(first[3]) > 0
-    cloud_there = bool(np.isin(first[3], near).any())
-    fallbacks = []  # (note, switches, keypoints, vertices that may not be cloud controls)
+    named = f" and keypoints {','.join(map(str, dropped))}" if dropped else ""
+    held = np.asarray(hand[0] if hand is not None else (), np.int64)
+    there = np.setdiff1d(near, held)
+    off = replace(switches, use_cloud=False, use_hand=False)
+    redos = []  # (note, switches, keypoints, vertices that may not be cloud or hand controls)
     if dropped:  # the keypoints there alone, every cloud and hand control kept
-        fallbacks.append((f"keypoints {named} dropped", switches, kept, ()))
-    if cloud_there:  # else this fit would be ``first`` (or the one above) again
-        fallbacks.append(("cloud controls there" + (f" and keypoints {named}" if dropped else "") + " dropped", switches, kept, near))
-    if cloud_used:
-        switches = replace(switches, use_cloud=False, use_hand=False)
-        fallbacks.append(("cloud" + (f", keypoints {named}" if dropped else "") + " dropped", switches, kept, ()))
-    lead = "cloud, " if cloud_used else ""
-    if kp is not None:
-        if switches.use_frames:
-            fallbacks.append((f"{lead}frames dropped" + (f", keypoints {named} too" if dropped else ""),
-                              replace(switches, use_frames=False), kept, ()))
-        if switches.use_matches:
-            fallbacks.append((f"{lead}keypoints dropped", replace(switches, use_keypoints=False, use_frames=False), None, ()))
+        redos.append((f"keypoints {','.join(map(str, dropped))} dropped", switches, kept, ()))
+    if np.isin(first[3], there).any():
+        redos.append((f"cloud controls there{named} dropped", switches, kept, there))
+    if np.isin(held, near).any():
+        redos.append((f"cloud and hand controls there{named} dropped", switches, kept, near))
+    if len(first[3]) > len(np.intersect1d(first[3], held)):
+        redos.append((f"cloud{named} dropped", replace(switches, use_cloud=False), kept, ()))
+    if len(first[3]):
+        redos.append((f"cloud and hand{named} dropped", off, kept, ()))
+    lead = "cloud and hand, " if len(first[3]) else ""
+    if kp is not None and switches.use_frames:
+        redos.append((f"{lead}frames{named} dropped", replace(off, use_frames=False), kept, ()))
+    if kp is not None and switches.use_matches:
+        redos.append((f"{lead}keypoints dropped", replace(off, use_keypoints=False, use_frames=False), None, ()))
+
+    def score(fit, n):
+        fitted = 0.0 if cloud is None or samples is None else sum(chamfer(cloud, fit[0], tpl.faces, samples))
+        return max(0, n - base), fitted
+
     best, best_n, note = first, len(pairs), "kept"
-    for name, sw, poses, drop in fallbacks:
+    best_score = score(first, best_n)
+    for name, sw, poses, drop in redos:
         cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop, hand=hand)
         n = count_self_intersections(cand[0], tpl.faces)
-        if n < best_n:
-            best, best_n, note = cand, n, name
-        if n <= base:
-            break
+        sc = score(cand, n)
+        if sc < best_score:
+            best, best_n, best_score, note = cand, n, sc, name
     return best, best_n, note
 
 
