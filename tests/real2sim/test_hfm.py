@@ -287,8 +287,9 @@ def _stand_in_guard(world, monkeypatch, added, fitted):
     """Runs ``_guard`` on stand-in fits: new intersections at keypoint 2's region, where a cloud
     control and a vertex the hand holds both pulled. Redo k (0: the first fit) has
     ``added[k]`` more intersections than the frame before and Chamfer ``fitted[k]``.
-    Returns the note, and for each redo its keypoints dropped, cloud and hand switches, and
-    whether the held vertex and the cloud control's vertex may not be controls."""
+    Returns ``(note, intersections, calls, k)``: the guard's note and count, for each redo
+    its keypoints dropped, cloud and hand switches and whether the held vertex and the cloud
+    control's vertex may not be controls, and which fit (k) the guard kept."""
     from tiebot.real2sim import hfm
 
     _, tpl, sim, rest = world
