@@ -52,15 +52,13 @@ Variants:
         shows truly is at t (the demo's UV and mesh): an upper bound for the match stage.
         Measured 2026-12-16 (Ours, fold-0): 0.0488 -> 0.0825 m (docs/real2sim.md: perfect
         matches do not fix the fold).
-    guard_chamfer: where a fit adds self-intersections, the guard tries every redo (keypoints
-        there; cloud controls there, the hand kept; the hand's there too; every cloud control, the
-        hand kept; cloud and hand; frames; keypoints) and keeps, of these and the first fit, the one
-        with the smallest symmetric Chamfer distance to the cloud plus ``--penalty`` m per added
-        intersecting pair, not the first that adds none.
     guard_cands: no change to the loop; logs, for each frame the topology guard redoes, the first
-        fit, the chosen one, and the fits without the hand's controls at the new intersections
-        and without the cloud and the hand (the guard's redos before 2026-12-18), each with its
-        intersections, Chamfer both ways, true error and controls.
+        fit and every redo the guard tries (in its order, hfm._guard's docstring), each with its
+        intersections, Chamfer both ways, true error and cloud + hand controls, and its choice.
+    (guard_chamfer, measured 2026-12-18 and removed; in this script at 54fa38d: the guard's
+        choice by fit, adopted with ``--penalty 1``, i.e. fewest intersections added first: the
+        pipeline's since 54fa38d. ``--penalty 0``, Chamfer alone, piled up 173 intersecting
+        pairs by knot-4; ``--drop-matches`` changed nothing on knot-2. docs/real2sim.md step 6.)
     guard_log: no change to the loop; logs, for each frame the topology guard redoes, the new
         intersecting pairs, how many of the hand's held vertices lie near them, and the u range
         of the vertices near them.
@@ -222,8 +220,6 @@ def main() -> None:
                     help="override a top-level mesh_sequence.hfm setting, e.g. max_controls=80 (YAML value)")
     ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
-    ap.add_argument("--drop-matches", action="store_true", help="guard_chamfer: also try without the matches and cloud controls at the new intersections")
-    ap.add_argument("--penalty", type=float, default=0.0, help="guard_chamfer: m of Chamfer charged per added intersecting pair")
     ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
     ap.add_argument("--max-turn", type=float, default=0.5, help="hand_rigid: rad; a larger turn of a hand between frames is taken as none")
     ap.add_argument("--ransac", type=float, default=0.0, help="hand_rigid: m; > 0 fits each hand's motion by RANSAC (Open3D) with this inlier distance")
@@ -423,85 +419,31 @@ def main() -> None:
             return guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
 
         hfm._guard = _guard
-    elif a.variant == "guard_chamfer":
-        from scipy.spatial import cKDTree
-
-        step = hfm.hfm_step
-
-        def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
-            pairs = hfm.self_intersections(first[0], tpl.faces)
-            if len(pairs) <= base:
-                return first, len(pairs), ""
-            near = hfm._vertices_near(first[0], pairs, tpl, params.keypoint_radius)
-            dropped = hfm._keypoints_at(near, tpl, kp, params.keypoint_radius) if kp is not None else []
-            kept = None if kp is None else np.array(kp, np.float64, copy=True)
-            if dropped:
-                kept[dropped] = np.nan
-            hv = np.asarray(hand[0] if hand is not None else [], np.int64)
-            there = np.setdiff1d(near, hv)
-            off = hfm.replace(switches, use_cloud=False, use_hand=False)
-            cands = []
-            if dropped:
-                cands.append(("keypoints there", switches, kept, ()))
-            if np.isin(first[3], there).any():
-                cands.append(("cloud there", switches, kept, there))
-            if np.isin(hv, near).any():
-                cands.append(("cloud and hand there", switches, kept, near))
-            if len(first[3]):
-                cands.append(("cloud", hfm.replace(switches, use_cloud=False), kept, ()))
-            if len(hv):
-                cands.append(("cloud and hand", off, kept, ()))
-            mrows = None
-            if a.drop_matches and matches is not None:
-                # match rows whose start lies at the new intersections: dropped with the cloud controls there
-                close = cKDTree(first[0][near]).query(np.asarray(matches[:, 4:7], np.float64))[0] < params.keypoint_radius
-                if close.any():
-                    mrows = matches[~close]
-                    cands.append(("matches and cloud there", switches, kept, there))
-            if kp is not None and switches.use_frames:
-                cands.append(("frames", hfm.replace(off, use_frames=False), kept, ()))
-            if kp is not None and switches.use_matches:
-                cands.append(("keypoints", hfm.replace(off, use_keypoints=False, use_frames=False), None, ()))
-            pts = np.asarray(cloud, np.float64)
-
-            def score(fit, n):
-                d = hfm.chamfer(pts, fit[0], tpl.faces, samples)
-                return float(d[0] + d[1]) + a.penalty * max(0, n - base)
-
-            best, best_n = first, len(pairs)
-            best_s, note = score(first, best_n), "kept"
-            for name, sw, poses, drop in cands:
-                m = mrows if name == "matches and cloud there" else matches
-                cand = step(sim, tpl, prev, m, poses, sw, params, cloud, samples, cloud_drop=drop, hand=hand)
-                n = hfm.count_self_intersections(cand[0], tpl.faces)
-                sc = score(cand, n)
-                if sc < best_s:
-                    best, best_n, best_s, note = cand, n, sc, name
-            return best, best_n, note
-
-        hfm._guard = _guard
     elif a.variant == "guard_cands":
         guard, step = hfm._guard, hfm.hfm_step
+        redos = []  # the fits the guard makes of the frame in hand
 
-        def rate(name, fit):
+        def rate(fit):
             f = fs["frame"]
             gt = fs["truth"].frames[f.index].mesh_gt[0]
             d = hfm.chamfer(np.asarray(f.points, np.float64), fit[0], fs["tpl"].faces, fs["samples"])
-            return (name, hfm.count_self_intersections(fit[0], fs["tpl"].faces), round(float(d[0]), 4), round(float(d[1]), 4),
+            return (hfm.count_self_intersections(fit[0], fs["tpl"].faces), round(float(d[0]), 4), round(float(d[1]), 4),
                     round(float(vertex_error(fit[0], fs["tpl"], gt, fs["ttpl"])), 4), len(fit[3]))
 
+        def redo(*args, **kw):
+            fit = step(*args, **kw)
+            redos.append(rate(fit))
+            return fit
+
         def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
-            out = guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
-            pairs = hfm.self_intersections(first[0], tpl.faces)
-            if len(pairs) > base:
-                near = hfm._vertices_near(first[0], pairs, tpl, params.keypoint_radius)
-                rows = [rate("first", first), rate("chosen: " + out[2], out[0])]
-                if hand is not None and np.isin(hand[0], near).any():
-                    rows.append(rate("hand there too", step(sim, tpl, prev, matches, kp, switches, params, cloud, samples, cloud_drop=near, hand=hand)))
-                if hand is not None and len(hand[0]):
-                    sw = hfm.replace(switches, use_cloud=False, use_hand=False)
-                    rows.append(rate("cloud and hand", step(sim, tpl, prev, matches, kp, sw, params, cloud, samples, hand=hand)))
-                fs["drops"].append((fs["frame"].index, base, rows))
+            redos.clear()
+            hfm.hfm_step = redo
+            try:
+                out = guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
+            finally:
+                hfm.hfm_step = step
+            if redos:
+                fs["drops"].append((fs["frame"].index, base, rate(first), list(redos), out[2]))
             return out
 
         hfm._guard = _guard
@@ -867,7 +809,8 @@ def main() -> None:
     log("RESULT tip (frame, tip error m, tip x, true tip x, held u range): " + str([
         (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
     if a.variant == "guard_cands":
-        log("RESULT guard_cands (frame, base, [(fit, intersections, cloud->mesh m, mesh->cloud m, error m, cloud+hand controls)]):")
+        log("RESULT guard_cands (frame, base, first fit, [redos in the guard's order], note of the one kept; "
+            "a fit: (intersections, cloud->mesh m, mesh->cloud m, error m, cloud+hand controls)):")
         for row in fs["drops"]:
             log(f"  {row}")
     if a.variant == "guard_log":
