@@ -161,7 +161,7 @@ stages:
       - tiebot/perception/keypoint_ruler.py
       - tiebot/perception/match.py
       - tiebot/perception/segment.py
-      - tiebot/real2sim/hfm.py
+      - tiebot/real2sim/hand_hold.py   # not hfm.py: the tracked rows use the hand term alone
       - tiebot/real2sim/keypoint_data.py
       - tiebot/real2sim/keypoint_retrain.py
       - tiebot/real2sim/keypoint_track.py
@@ -239,6 +239,7 @@ stages:
         - tiebot/perception/hand.py
         - tiebot/perception/keypoints.py
         - tiebot/perception/keypoint_ruler.py
+        - tiebot/real2sim/hand_hold.py
         - tiebot/real2sim/hfm.py
         - tiebot/real2sim/keypoint_data.py
         - tiebot/real2sim/keypoint_retrain.py
@@ -279,6 +280,7 @@ stages:
       - tiebot/perception/keypoints.py
       - tiebot/perception/keypoint_ruler.py
       - tiebot/real2sim/align.py
+      - tiebot/real2sim/hand_hold.py
       - tiebot/real2sim/hfm.py
       - tiebot/stages/mesh_align.py
       - tiebot/render

@@ -77,6 +77,10 @@ Variants:
         0.0167 / 0.0142), fold-0 0.0552 / 0.0905 / 0.0431 (0.0488 / 0.0881 / 0.0702; w/o KP
         0.0878 / 0.0546 / 0.0546), knot-2 0.0276 (0.0281), knot-0 unchanged. Adopted as
         ``Switches.gate_unseen`` and removed here.
+    hand_rows: the hand holds whole rows: every vertex of a row holding a held vertex is held too
+        and moves as the held vertex nearest it (``--fill-gap N``: also the rows between two held
+        rows at most N apart, and those to an end of the tie at most N rows away). ``grasp_rows``'
+        reason: free vertices between pinned ones of a row crease when the grasp moves.
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -228,6 +232,7 @@ def main() -> None:
     ap.add_argument("--relax-steps", type=int, default=10, help="relax: simulator steps after every pin is let go")
     ap.add_argument("--model-mode", default="fill", help="model_flow: fill (the model's matches, frame-to-frame ones elsewhere) or only")
     ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
+    ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
     fs = {"frame": None, "drops": [], "side_pulls": []}  # free_space: the frame being fitted, and what it dropped
@@ -664,6 +669,30 @@ def main() -> None:
             return y
 
         hfm.hfm_step = hfm_step
+    elif a.variant == "hand_rows":
+        grasp = hfm.hand_grasp
+
+        def hand_grasp(mesh, motion, held, params):
+            held, targets = grasp(mesh, motion, held, params)
+            if not len(held):
+                return held, targets
+            cols = fs["tpl"].cols
+            rows = np.unique(held // cols)
+            if a.fill_gap:  # rows between two held rows at most --fill-gap apart, and to an end that near
+                rows = np.unique(np.concatenate([np.arange(r0, r1 + 1) for r0, r1 in zip(rows[:-1], rows[1:]) if r1 - r0 <= a.fill_gap + 1] + [rows]))
+                last = fs["tpl"].rows - 1
+                if rows.max() >= last - a.fill_gap:
+                    rows = np.union1d(rows, np.arange(rows.max(), last + 1))
+                if rows.min() <= a.fill_gap:
+                    rows = np.union1d(rows, np.arange(0, rows.min() + 1))
+            disp = targets - mesh[held]
+            out = (rows[:, None] * cols + np.arange(cols)[None]).ravel()
+            # each added vertex moves as the held vertex nearest it along the tie (its row's, or the nearest row's)
+            src = np.argmin(np.abs((out // cols)[:, None] - (held // cols)[None]) * 1000 + np.abs((out % cols)[:, None] - (held % cols)[None]), axis=1)
+            fs["drops"].append((fs["frame"].index, int(len(held)), int(len(out))))
+            return out, mesh[out] + disp[src]
+
+        hfm.hand_grasp = hand_grasp
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
 
@@ -815,6 +844,8 @@ def main() -> None:
             log(f"  {row}")
     if a.variant == "guard_log":
         log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
+    if a.variant == "hand_rows":
+        log(f"RESULT hand_rows (frame, held, held after the fill): {fs['drops']}")
     if a.variant in ("hand_knn", "hand_rigid"):
         log(f"RESULT {a.variant} (frame, far held vertices or hands, held): {fs['drops']}")
     if a.variant == "strain_log":

@@ -9,7 +9,7 @@ from tiebot.config import Config
 from dataclasses import replace
 
 from tiebot.perception.hand import HandMotion
-from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hand_grasp, hfm_step,
+from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hfm_step,
                                  inextensible_controls, match_controls,
                                  surface_samples)
 
@@ -205,60 +205,6 @@ def test_a_tip_without_matches_follows_the_cloud(world):
     assert errors["with cloud"] < 0.5 * errors["matches"], errors
 
 
-def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
-    cfg, tpl, _, rest = world
-    hp = HFMParams().hand
-    tip = tpl.uv[:, 0] > 0.95
-    cloud = cloud_of(tpl, rest)
-    cloud_hidden = cloud[~tip[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
-    hand0 = rest[tip] + [0.0, 0.0, 0.02]
-    lift = [0.0, 0.0, 0.04]
-    held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud_hidden), [], hp)
-    assert set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0]) and tip[held].sum() >= tip.sum() - 1
-    np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
-    # The hand still in view in the next frame, the tip still hidden: still held, and it follows.
-    lifted = rest.copy()
-    lifted[held] += lift
-    again, still = hand_grasp(lifted, HandMotion(hand0 + lift, hand0 + 2 * np.array(lift), cloud_hidden), held, hp)
-    np.testing.assert_array_equal(again, held)
-    np.testing.assert_allclose(still - lifted[held], np.tile(lift, (len(held), 1)), atol=1e-12)
-    # No hand in view: let go (nothing vouches for where Y_{t-1} has the hidden tip).
-    gone, none = hand_grasp(lifted, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud_hidden), held, hp)
-    assert len(gone) == 0 and none.shape == (0, 3)
-    # Seen cloth is never held: a hand beside the tip that the cloud sees takes nothing.
-    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud), [], hp)[0]) == 0
-    # The cloud sees the tip again (put down): let go.
-    assert len(hand_grasp(rest, HandMotion(hand0, hand0, cloud), held, hp)[0]) == 0
-
-
-def test_each_hand_moves_what_it_holds_as_one(world):
-    """Two hands, one over each hidden tip. The first turns as it lifts (its points move 2-6 cm,
-    by their position), the second slides. With ``motion: hand`` each tip moves by its own
-    hand's mean motion, so the held cloth keeps its shape; ``local`` medians pull the first
-    tip's vertices apart."""
-    _, tpl, _, rest = world
-    u = tpl.uv[:, 0]
-    tips = (u > 0.95) | (u < 0.05)
-    cloud = cloud_of(tpl, rest)
-    hidden = cloud[~tips[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
-    a, b = rest[u > 0.95] + [0.0, 0.0, 0.02], rest[u < 0.05] + [0.0, 0.0, 0.02]
-    x = (a[:, 0] - a[:, 0].min()) / np.ptp(a[:, 0])
-    step_a = np.c_[np.zeros((len(a), 2)), 0.02 + 0.04 * x]
-    step_b = np.tile([0.03, 0.0, 0.0], (len(b), 1))
-    motion = HandMotion(np.r_[a, b], np.r_[a + step_a, b + step_b], hidden)
-    assert len(np.unique(motion.hands(0.05))) == 2
-    hp = HFMParams().hand
-    assert hp.motion == "hand"
-    held, targets = hand_grasp(rest, motion, [], hp)
-    disp = targets - rest[held]
-    on_a = u[held] > 0.5
-    assert on_a.sum() >= (u > 0.95).sum() - 1 and (~on_a).sum() >= (u < 0.05).sum() - 1
-    np.testing.assert_allclose(disp[on_a], np.tile(step_a.mean(axis=0), (on_a.sum(), 1)), atol=1e-12)
-    np.testing.assert_allclose(disp[~on_a], np.tile([0.03, 0.0, 0.0], ((~on_a).sum(), 1)), atol=1e-12)
-    _, local = hand_grasp(rest, motion, [], hp.model_copy(update={"motion": "local"}))
-    assert np.ptp((local - rest[held])[on_a, 2]) > 0.005  # 7 mm across a 7 cm tip; 0 with motion: hand
-
-
 def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
     """The hand lifts the tip 4 cm; the cloud cannot see it (hidden) and no match reaches it:
     without the hand term the tip stays on the table, with it the tip follows the hand."""
@@ -283,10 +229,11 @@ def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
     assert errors["hand"] < 0.5 * errors["no hand"], errors
 
 
-def _stand_in_guard(world, monkeypatch, added, fitted):
+def _stand_in_guard(world, monkeypatch, added, fitted, regions=4, elsewhere=False):
     """Runs ``_guard`` on stand-in fits: new intersections at keypoint 2's region, where a cloud
     control and a vertex the hand holds both pulled. Redo k (0: the first fit) has
-    ``added[k]`` more intersections than the frame before and Chamfer ``fitted[k]``.
+    ``added[k]`` more intersections than the frame before and Chamfer ``fitted[k]``; every redo
+    keeps ``regions`` key regions. With ``elsewhere`` every other keypoint is detected 1 m off.
     Returns ``(note, intersections, calls, k)``: the guard's note and count, for each redo
     its keypoints dropped, cloud and hand switches and whether the held vertex and the cloud
     control's vertex may not be controls, and which fit (k) the guard kept."""
@@ -303,13 +250,15 @@ def _stand_in_guard(world, monkeypatch, added, fitted):
         drop = np.asarray(cloud_drop, np.int64)
         calls.append((None if kp is None else np.flatnonzero(np.isnan(kp[:, 0, 3])).tolist(), sw.use_cloud, sw.use_hand,
                       held in drop, pulled in drop))
-        return rest + len(calls), 0, 4, np.array([held, pulled])  # each redo's positions tell it apart
+        return rest + len(calls), 0, regions, np.array([held, pulled])  # each redo's positions tell it apart
 
     monkeypatch.setattr(hfm, "hfm_step", fit)
     monkeypatch.setattr(hfm, "self_intersections", lambda p, f: np.array([[around[0], around[1]]] * (1 + added[0])))
     monkeypatch.setattr(hfm, "count_self_intersections", lambda p, f: 1 + added[int(round(p[0, 0] - rest[0, 0]))])
     monkeypatch.setattr(hfm, "chamfer", lambda c, p, f, s: (fitted[int(round(p[0, 0] - rest[0, 0]))], 0.0))
     poses = keypoint_poses(rest, tpl.faces, tpl.uv, tpl.keypoints)
+    if elsewhere:
+        poses[np.arange(len(poses)) != 2, :3, 3] += 1.0
     first = (rest, 0, 5, np.array([held, pulled]))
     out, n, note = hfm._guard(sim, tpl, rest, None, poses, METHODS["ours"], HFMParams(), first, base=1,
                               cloud=np.zeros((1, 3)), samples=(), hand=(np.array([held]), rest[[held]]))
@@ -332,6 +281,18 @@ def test_guard_tries_every_redo_and_never_drops_the_hand_with_the_cloud_alone(wo
     assert note == "keypoints 2 dropped"  # a tie: the earliest
 
 
+def test_guard_skips_a_redo_that_would_repeat_the_fit_before(world, monkeypatch):
+    """With the cloud and the hand off, dropping frames repeats a fit that kept no key region,
+    and dropping keypoints one where no keypoint but those at the intersections was detected
+    near the mesh (no match gave way to a key region): neither is fitted again."""
+    *_, calls, _ = _stand_in_guard(world, monkeypatch, [3] * 8, [0.0] * 8, regions=0)
+    assert [c[0] for c in calls] == [[2]] * 5 + [None]  # no frames redo
+    *_, calls, _ = _stand_in_guard(world, monkeypatch, [3] * 8, [0.0] * 8, elsewhere=True)
+    assert [c[0] for c in calls] == [[2]] * 6  # no keypoints redo
+    *_, calls, _ = _stand_in_guard(world, monkeypatch, [3] * 8, [0.0] * 8, regions=0, elsewhere=True)
+    assert [c[0] for c in calls] == [[2]] * 5
+
+
 @pytest.mark.parametrize("added, fitted, kept, note", [
     ([3, 0, 0, 0, 0, 0, 0, 0], [0.0, 0.03, 0.02, 0.01, 0.02, 0.005, 0.03, 0.03], 5, "cloud and hand and keypoints 2 dropped"),
     ([3, 1, 0, 2, 0, 3, 3, 3], [0.0, 0.01, 0.04, 0.01, 0.02, 0.01, 0.01, 0.01], 4, "cloud and keypoints 2 dropped"),
@@ -343,30 +304,6 @@ def test_guard_keeps_the_best_fit_of_those_adding_fewest_intersections(world, mo
     of those, the one nearest the cloud (Chamfer); the first fit only if no redo adds fewer."""
     got, n, _, which = _stand_in_guard(world, monkeypatch, added, fitted)
     assert (which, got, n) == (kept, note, 1 + added[kept])
-
-
-def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world):
-    from tiebot.render.camera import PinholeCamera, look_at
-
-    cfg, tpl, _, rest = world
-    hp = HFMParams().hand
-    tip = tpl.uv[:, 0] > 0.95
-    cloud = cloud_of(tpl, rest)  # the cloud passes within seen_distance of every vertex
-    hand0 = rest[tip] + [0.0, 0.0, 0.02]
-    lift = [0.0, 0.0, 0.04]
-    centre = rest[tip].mean(axis=0)
-    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
-                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
-    z_tip = 1.0 - rest[tip][:, 2].mean()
-    covered = np.full((120, 160), z_tip - 0.05, np.float32)  # something 5 cm above the tip's layer
-    held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], hp)
-    assert tip[held].sum() >= tip.sum() - 1 and set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0])
-    np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
-    # The depth shows the tip itself (nothing in front), or the check is off: the cloud decides, and it sees the tip.
-    open_view = np.full((120, 160), z_tip, np.float32)
-    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, open_view), [], hp)[0]) == 0
-    off = hp.model_copy(update={"hidden_margin": None})
-    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], off)[0]) == 0
 
 
 def test_a_frame_with_hand_points_passes_them_to_the_detector(world):

@@ -18,7 +18,7 @@ For frame t, from the estimate Y_{t-1}:
   front of it: under the hand or a lifted layer) and that lies within ``hand.hold_radius`` of
   the hand's points is *held*; it stays held, frame after frame, while unseen and while the
   hand is in view, and each frame it is pinned and moved by the mean 3-D motion of the hand
-  that holds it (``hand.motion: hand``; :func:`hand_grasp`, :mod:`tiebot.perception.hand`). The held set is the
+  that holds it (``hand.motion: hand``; :mod:`tiebot.real2sim.hand_hold`, :mod:`tiebot.perception.hand`). The held set is the
   loop's only state from frame to frame;
 * **keypoints** (``use_keypoints``): each key vertex's region is moved so that the key vertex
   reaches the detected keypoint, and (``use_frames``) turned so that its local frame becomes
@@ -44,9 +44,9 @@ For frame t, from the estimate Y_{t-1}:
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
   So (``keep_topology``) a fit that adds self-intersections is redone without the keypoints
-  whose regions touch them, then also without the cloud controls there, then without any
-  cloud control, then also without keypoint frames, then without keypoints, and the first
-  that adds none is kept;
+  whose regions touch them, also without the cloud (and then the hand's) controls there,
+  without any cloud control, without the cloud and the hand, then also without keypoint
+  frames, without keypoints; the fit adding fewest, then nearest the cloud, is kept (:func:`_guard`);
 * Chamfer distance of the cloud X_t to Y_t above ``chamfer_threshold``: back to Y_{t-1},
   retrain the detector on shapes near it (warm start), detect again and redo frame t.
 
@@ -68,9 +68,10 @@ from tiebot.cloth.keypoint_frames import keypoint_poses
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
 from tiebot.cloth.topology import count_self_intersections, self_intersections
-from tiebot.config import HandConfig as HandParams
 from tiebot.config import HFMConfig as HFMParams
 from tiebot.perception.hand import HandMotion
+from tiebot.real2sim.hand_hold import hand_grasp, seen_vertices
+
 
 
 @dataclass(frozen=True)
@@ -199,65 +200,6 @@ def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, sampl
     verts, targets = free[idx[ok]], far[pick][ok]
     verts, first = np.unique(verts, return_index=True)
     return verts, targets[first]
-
-
-def seen_vertices(mesh: np.ndarray, cloud: np.ndarray, distance: float) -> np.ndarray:
-    """(V,) whether each vertex of ``mesh`` (V, 3) has a point of ``cloud`` (N, 3) within
-    ``distance`` m: what of the mesh the camera sees (none, for an empty cloud)."""
-    if not len(cloud):
-        return np.zeros(len(mesh), bool)
-    return cKDTree(cloud).query(mesh)[0] <= distance
-
-
-def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
-    """The vertices the hand holds after frame t-1, and their targets (H, 3) for frame t.
-
-    Args:
-        mesh: Y_{t-1} (V, 3).
-        motion: the hand from t-1 to t (:func:`tiebot.perception.hand.hand_motion`).
-        held: vertices held after frame t-2 (the previous call's first output).
-        params: radii, m.
-
-    A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``,
-    or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
-    within ``hold_radius``; once held it stays held while unseen and while
-    the hand is in view. With ``motion`` 'hand' the held vertices nearest one hand (its points
-    clustered, :meth:`HandMotion.hands`) all move by that hand's mean motion; with 'local' each
-    by the median motion of the hand points within ``motion_radius`` (all the hand's points if
-    none is). A frame with no hand in view lets go
-    of everything: a vertex held then would be pinned where Y_{t-1} has it with nothing to
-    vouch for that, and in the knot the vertices held so were mostly ones the estimate had
-    misplaced (unseen *because* misplaced: 15–34 cm from the truth, pinned while the truth
-    moved 1–8 cm a frame; docs/real2sim.md).
-    """
-    held = np.asarray(held, np.int64)
-    if not motion.seen:
-        return np.zeros(0, np.int64), np.zeros((0, 3))
-    unseen = ~seen_vertices(mesh, motion.cloth, params.seen_distance)
-    if params.hidden_margin is not None:
-        # A vertex under the hand or a lifted layer is not seen, though the cloud may pass near
-        # it: an estimate lagging below the carried part has its vertices on the layer under it.
-        unseen |= motion.hidden(mesh, params.hidden_margin)
-    hand = cKDTree(motion.start)
-    held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
-    held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
-    if not len(held):
-        return held, np.zeros((0, 3))
-    step = motion.end - motion.start
-    if params.motion == "hand":
-        # One motion per hand: per-vertex medians differ across a hand (fingers, palm and arm
-        # move apart as it turns), and pinning neighbours to them tears the held cloth apart
-        # (ring_lift: held edges 6.8x their rest length, frame after frame; docs/real2sim.md).
-        label = motion.hands(params.hand_gap)
-        owner = label[hand.query(mesh[held])[1]]
-        disp = np.zeros((len(held), 3))
-        for c in np.unique(owner):
-            disp[owner == c] = step[label == c].mean(axis=0)
-        return held, mesh[held] + disp
-    fallback = np.median(step, axis=0)
-    near = hand.query_ball_point(mesh[held], params.motion_radius)
-    disp = np.stack([np.median(step[i], axis=0) if len(i) else fallback for i in near])
-    return held, mesh[held] + disp
 
 
 def inextensible_controls(rest: np.ndarray, targets: np.ndarray, max_strain: float, tol: float) -> np.ndarray:
@@ -451,8 +393,9 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     the new intersections; also without the cloud controls there; also without the hand's
     controls there; without any cloud control; without the cloud and the hand; then also
     without keypoint frames; without keypoints. Best is fewest intersections added, then the
-    smallest symmetric Chamfer distance to ``cloud`` (earlier in that list on a tie). ``note``
-    names the fit kept ('' for ``first`` with none added, 'kept' for ``first`` with some).
+    smallest symmetric Chamfer distance to ``cloud`` (earlier in that list on a tie); a redo that
+    would repeat the fit before it is skipped. ``note`` names the fit kept ('' for ``first`` with
+    none added, 'kept' for ``first`` with some).
 
     Pinned regions are moved kinematically, so the simulator cannot stop a misdetected keypoint
     (or a cloud control on the wrong layer) from pulling its region through a layer. Until
@@ -474,22 +417,28 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     held = np.asarray(hand[0] if hand is not None else (), np.int64)
     there = np.setdiff1d(near, held)
     off = replace(switches, use_cloud=False, use_hand=False)
-    redos = []  # (note, switches, keypoints, vertices that may not be cloud or hand controls)
+    # Each redo: (note, switches, keypoints, vertices that may not be cloud or hand controls, when it repeats
+    # the last fit with the cloud and the hand off: "no region kept" or "none proposed").
+    redos = []
     if dropped:  # the keypoints there alone, every cloud and hand control kept
-        redos.append((f"keypoints {','.join(map(str, dropped))} dropped", switches, kept, ()))
+        redos.append((f"keypoints {','.join(map(str, dropped))} dropped", switches, kept, (), None))
     if np.isin(first[3], there).any():
-        redos.append((f"cloud controls there{named} dropped", switches, kept, there))
+        redos.append((f"cloud controls there{named} dropped", switches, kept, there, None))
     if np.isin(held, near).any():
-        redos.append((f"cloud and hand controls there{named} dropped", switches, kept, near))
-    if len(first[3]) > len(np.intersect1d(first[3], held)):
-        redos.append((f"cloud{named} dropped", replace(switches, use_cloud=False), kept, ()))
+        redos.append((f"cloud and hand controls there{named} dropped", switches, kept, near, None))
+    if len(np.setdiff1d(first[3], held)):
+        redos.append((f"cloud{named} dropped", replace(switches, use_cloud=False), kept, (), None))
     if len(first[3]):
-        redos.append((f"cloud and hand{named} dropped", off, kept, ()))
+        redos.append((f"cloud and hand{named} dropped", off, kept, (), None))
     lead = "cloud and hand, " if len(first[3]) else ""
     if kp is not None and switches.use_frames:
-        redos.append((f"{lead}frames{named} dropped", replace(off, use_frames=False), kept, ()))
+        redos.append((f"{lead}frames{named} dropped", replace(off, use_frames=False), kept, (), "no region kept"))
     if kp is not None and switches.use_matches:
-        redos.append((f"{lead}keypoints dropped", replace(off, use_keypoints=False, use_frames=False), None, ()))
+        redos.append((f"{lead}keypoints dropped", replace(off, use_keypoints=False, use_frames=False), None, (), "none proposed"))
+    # Two redos with the cloud and the hand off can be the same fit: without frames where the one before
+    # kept no key region (frames only turn regions), without keypoints where no key region was even
+    # proposed (then no match gives way to one). Skipped, not refitted: the earlier one wins a tie anyway.
+    proposed = kp is not None and bool(keypoint_goals(prev, tpl, kept, params, False)[0])
 
     def score(fit, n):
         fitted = 0.0 if cloud is None or samples is None else sum(chamfer(cloud, fit[0], tpl.faces, samples))
@@ -497,8 +446,14 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
 
     best, best_n, note = first, len(pairs), "kept"
     best_score = score(first, best_n)
-    for name, sw, poses, drop in redos:
+    last_off = None  # the last fit with the cloud and the hand off
+    for name, sw, poses, drop, repeats in redos:
+        if last_off is not None and ((repeats == "no region kept" and last_off[2] == 0)
+                                     or (repeats == "none proposed" and not proposed)):
+            continue
         cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop, hand=hand)
+        if not (sw.use_cloud or sw.use_hand):
+            last_off = cand
         n = count_self_intersections(cand[0], tpl.faces)
         sc = score(cand, n)
         if sc < best_score:

@@ -4,7 +4,7 @@ A detector sees only the cloud: a keypoint under the demonstrator's hand or unde
 has no point near it, and the net's answer there is a guess from the cloth around it (Table 3:
 the four hidden keypoints 4.3-13.4 cm off, against 1.2 cm for those in view). Real2Sim knows
 more than the cloud: the estimate of frame t-1 and the hand's motion from t-1 to t. HFM uses
-both for every vertex (:func:`tiebot.real2sim.hfm.hand_grasp`, the hand term, and
+both for every vertex (:func:`tiebot.real2sim.hand_hold.hand_grasp`, the hand term, and
 :func:`tiebot.real2sim.hfm.gate_keypoints`, which drops detections of cloth out of view);
 :func:`track_keypoints` applies the same rules to the keypoint poses, so that a detector's
 output can be scored with its hidden keypoints filled in (Table 3's tracked rows):
@@ -33,7 +33,7 @@ from tiebot.cloth.keypoint_frames import keypoint_poses
 from tiebot.cloth.template import ClothTemplate
 from tiebot.config import HFMConfig as HFMParams
 from tiebot.perception.hand import HandMotion
-from tiebot.real2sim.hfm import hand_grasp, seen_vertices
+from tiebot.real2sim.hand_hold import hand_grasp, seen_vertices
 
 DETECTED, CARRIED, KEPT = "detected", "carried", "kept"
 

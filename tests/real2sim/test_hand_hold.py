@@ -1,0 +1,101 @@
+"""The hand term: which cloth the hand holds out of view, and how it moves it."""
+
+import numpy as np
+import pytest
+
+from tiebot.cloth.template import make_tie
+from tiebot.config import Config
+from tiebot.perception.hand import HandMotion
+from tiebot.real2sim.hand_hold import hand_grasp
+from tiebot.real2sim.hfm import HFMParams, surface_samples
+
+
+@pytest.fixture(scope="module")
+def world():
+    """``(cfg, tpl, None, rest)``: the tie lying flat (no simulator: the hand term needs none)."""
+    cfg = Config()
+    tpl = make_tie(cfg.template.tie)
+    return cfg, tpl, None, tpl.vertices + [0.0, 0.0, cfg.sim.particle_radius]
+
+
+def cloud_of(tpl, positions, n=3000, seed=0):
+    face, bary = surface_samples(tpl, n, seed)
+    return np.einsum("nk,nkd->nd", bary, positions[tpl.faces[face]])
+
+
+def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
+    cfg, tpl, _, rest = world
+    hp = HFMParams().hand
+    tip = tpl.uv[:, 0] > 0.95
+    cloud = cloud_of(tpl, rest)
+    cloud_hidden = cloud[~tip[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
+    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    lift = [0.0, 0.0, 0.04]
+    held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud_hidden), [], hp)
+    assert set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0]) and tip[held].sum() >= tip.sum() - 1
+    np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # The hand still in view in the next frame, the tip still hidden: still held, and it follows.
+    lifted = rest.copy()
+    lifted[held] += lift
+    again, still = hand_grasp(lifted, HandMotion(hand0 + lift, hand0 + 2 * np.array(lift), cloud_hidden), held, hp)
+    np.testing.assert_array_equal(again, held)
+    np.testing.assert_allclose(still - lifted[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # No hand in view: let go (nothing vouches for where Y_{t-1} has the hidden tip).
+    gone, none = hand_grasp(lifted, HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud_hidden), held, hp)
+    assert len(gone) == 0 and none.shape == (0, 3)
+    # Seen cloth is never held: a hand beside the tip that the cloud sees takes nothing.
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud), [], hp)[0]) == 0
+    # The cloud sees the tip again (put down): let go.
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0, cloud), held, hp)[0]) == 0
+
+
+def test_each_hand_moves_what_it_holds_as_one(world):
+    """Two hands, one over each hidden tip. The first turns as it lifts (its points move 2-6 cm,
+    by their position), the second slides. With ``motion: hand`` each tip moves by its own
+    hand's mean motion, so the held cloth keeps its shape; ``local`` medians pull the first
+    tip's vertices apart."""
+    _, tpl, _, rest = world
+    u = tpl.uv[:, 0]
+    tips = (u > 0.95) | (u < 0.05)
+    cloud = cloud_of(tpl, rest)
+    hidden = cloud[~tips[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
+    a, b = rest[u > 0.95] + [0.0, 0.0, 0.02], rest[u < 0.05] + [0.0, 0.0, 0.02]
+    x = (a[:, 0] - a[:, 0].min()) / np.ptp(a[:, 0])
+    step_a = np.c_[np.zeros((len(a), 2)), 0.02 + 0.04 * x]
+    step_b = np.tile([0.03, 0.0, 0.0], (len(b), 1))
+    motion = HandMotion(np.r_[a, b], np.r_[a + step_a, b + step_b], hidden)
+    assert len(np.unique(motion.hands(0.05))) == 2
+    hp = HFMParams().hand
+    assert hp.motion == "hand"
+    held, targets = hand_grasp(rest, motion, [], hp)
+    disp = targets - rest[held]
+    on_a = u[held] > 0.5
+    assert on_a.sum() >= (u > 0.95).sum() - 1 and (~on_a).sum() >= (u < 0.05).sum() - 1
+    np.testing.assert_allclose(disp[on_a], np.tile(step_a.mean(axis=0), (on_a.sum(), 1)), atol=1e-12)
+    np.testing.assert_allclose(disp[~on_a], np.tile([0.03, 0.0, 0.0], ((~on_a).sum(), 1)), atol=1e-12)
+    _, local = hand_grasp(rest, motion, [], hp.model_copy(update={"motion": "local"}))
+    assert np.ptp((local - rest[held])[on_a, 2]) > 0.005  # 7 mm across a 7 cm tip; 0 with motion: hand
+
+
+def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world):
+    from tiebot.render.camera import PinholeCamera, look_at
+
+    cfg, tpl, _, rest = world
+    hp = HFMParams().hand
+    tip = tpl.uv[:, 0] > 0.95
+    cloud = cloud_of(tpl, rest)  # the cloud passes within seen_distance of every vertex
+    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    lift = [0.0, 0.0, 0.04]
+    centre = rest[tip].mean(axis=0)
+    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
+                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
+    z_tip = 1.0 - rest[tip][:, 2].mean()
+    covered = np.full((120, 160), z_tip - 0.05, np.float32)  # something 5 cm above the tip's layer
+    held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], hp)
+    assert tip[held].sum() >= tip.sum() - 1 and set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0])
+    np.testing.assert_allclose(targets - rest[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # The depth shows the tip itself (nothing in front), or the check is off: the cloud decides, and it sees the tip.
+    open_view = np.full((120, 160), z_tip, np.float32)
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, open_view), [], hp)[0]) == 0
+    off = hp.model_copy(update={"hidden_margin": None})
+    assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], off)[0]) == 0

@@ -1,0 +1,74 @@
+"""The hand term of HFM: cloth the demonstrator's hand holds out of the camera's view.
+
+Neither the matches nor the cloud reach cloth the hand hides, so HFM (:mod:`tiebot.real2sim.hfm`)
+moves it with the hand. Kept apart from the HFM loop because the keypoint stage's tracked rows
+(:mod:`tiebot.real2sim.keypoint_track`) use the same rule: a change to the loop does not touch
+them, and DVC does not rerun the keypoint table for one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from tiebot.config import HandConfig as HandParams
+from tiebot.perception.hand import HandMotion
+
+
+def seen_vertices(mesh: np.ndarray, cloud: np.ndarray, distance: float) -> np.ndarray:
+    """(V,) whether each vertex of ``mesh`` (V, 3) has a point of ``cloud`` (N, 3) within
+    ``distance`` m: what of the mesh the camera sees (none, for an empty cloud)."""
+    if not len(cloud):
+        return np.zeros(len(mesh), bool)
+    return cKDTree(cloud).query(mesh)[0] <= distance
+
+
+def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices the hand holds after frame t-1, and their targets (H, 3) for frame t.
+
+    Args:
+        mesh: Y_{t-1} (V, 3).
+        motion: the hand from t-1 to t (:func:`tiebot.perception.hand.hand_motion`).
+        held: vertices held after frame t-2 (the previous call's first output).
+        params: radii, m.
+
+    A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``,
+    or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
+    within ``hold_radius``; once held it stays held while unseen and while
+    the hand is in view. With ``motion`` 'hand' the held vertices nearest one hand (its points
+    clustered, :meth:`HandMotion.hands`) all move by that hand's mean motion; with 'local' each
+    by the median motion of the hand points within ``motion_radius`` (all the hand's points if
+    none is). A frame with no hand in view lets go
+    of everything: a vertex held then would be pinned where Y_{t-1} has it with nothing to
+    vouch for that, and in the knot the vertices held so were mostly ones the estimate had
+    misplaced (unseen *because* misplaced: 15–34 cm from the truth, pinned while the truth
+    moved 1–8 cm a frame; docs/real2sim.md).
+    """
+    held = np.asarray(held, np.int64)
+    if not motion.seen:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    unseen = ~seen_vertices(mesh, motion.cloth, params.seen_distance)
+    if params.hidden_margin is not None:
+        # A vertex under the hand or a lifted layer is not seen, though the cloud may pass near
+        # it: an estimate lagging below the carried part has its vertices on the layer under it.
+        unseen |= motion.hidden(mesh, params.hidden_margin)
+    hand = cKDTree(motion.start)
+    held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
+    held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
+    if not len(held):
+        return held, np.zeros((0, 3))
+    step = motion.end - motion.start
+    if params.motion == "hand":
+        # One motion per hand: per-vertex medians differ across a hand (fingers, palm and arm
+        # move apart as it turns), and pinning neighbours to them tears the held cloth apart
+        # (ring_lift: held edges 6.8x their rest length, frame after frame; docs/real2sim.md).
+        label = motion.hands(params.hand_gap)
+        owner = label[hand.query(mesh[held])[1]]
+        disp = np.zeros((len(held), 3))
+        for c in np.unique(owner):
+            disp[owner == c] = step[label == c].mean(axis=0)
+        return held, mesh[held] + disp
+    fallback = np.median(step, axis=0)
+    near = hand.query_ball_point(mesh[held], params.motion_radius)
+    disp = np.stack([np.median(step[i], axis=0) if len(i) else fallback for i in near])
+    return held, mesh[held] + disp
