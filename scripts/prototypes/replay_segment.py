@@ -81,6 +81,11 @@ Variants:
         and moves as the held vertex nearest it (``--fill-gap N``: also the rows between two held
         rows at most N apart, and those to an end of the tie at most N rows away). ``grasp_rows``'
         reason: free vertices between pinned ones of a row crease when the grasp moves.
+        ``--hand-first`` (with any variant): no key region or match control takes a held vertex.
+        ``--guard-pairs`` (any variant): logs each guarded frame's new intersecting face pairs.
+        Measured 2026-12-20 (Ours, knot-2, one start, m): loop 0.0185, hand_rows 0.0234 (tip lost
+        at 26), hand_rows --hand-first 0.0203 (tip kept to 31, 1.2-1.5 cm, lost when let go at
+        32). Not adopted (docs/real2sim.md, step 6).
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -159,6 +164,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -174,10 +180,11 @@ def logger(path: Path | None):
     return log
 
 
-def segment_start(key: str, method: str) -> dict:
+def segment_start(key: str, method: str, start: Path | None = None) -> dict:
     """What a replay of segment ``key`` for ``method`` starts from, as Table 2's run did: the
     config, template, truth, the segment's inputs, and the previous segment's last mesh and grasp
-    and its detector (``detector``, a checkpoint path)."""
+    and its detector (``detector``, a checkpoint path); with ``start``, a ``--save`` folder of a
+    replay of the previous segment, its last mesh, grasp and detector instead."""
     from tiebot.cloth.template import load_template
     from tiebot.config import load
     from tiebot.eval.truth import demo_template
@@ -191,6 +198,10 @@ def segment_start(key: str, method: str) -> dict:
     truth = read_recording(f"data/demo/{spec.case}.mcap")
     seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"))
     prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{method}")
+    if start is not None:  # a chained replay: no stored run of the previous segment needed
+        return {"cfg": cfg, "spec": spec, "params": hfm_params(cfg, key), "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
+                "seg": seg, "frames": frames, "start": np.load(start / "last.npy"), "held": json.loads((start / "held.json").read_text()),
+                "detector": start / "detector.pt"}
     return {"cfg": cfg, "spec": spec, "params": hfm_params(cfg, key), "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
             "seg": seg, "frames": frames,
             "start": _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl),
@@ -232,6 +243,8 @@ def main() -> None:
     ap.add_argument("--relax-steps", type=int, default=10, help="relax: simulator steps after every pin is let go")
     ap.add_argument("--model-mode", default="fill", help="model_flow: fill (the model's matches, frame-to-frame ones elsewhere) or only")
     ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
+    ap.add_argument("--hand-first", action="store_true", help="with any variant: no key region or match control takes a vertex the hand holds")
+    ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
@@ -695,9 +708,46 @@ def main() -> None:
         hfm.hand_grasp = hand_grasp
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
+    if a.hand_first:  # with any variant: the hand's held vertices are neither key regions nor match controls
+        step_hf, match_hf = hfm.hfm_step, hfm.match_controls
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            held = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
+            if keypoints is not None and len(held):
+                keypoints = np.array(keypoints, np.float64, copy=True)
+                for k, kv in enumerate(tpl.keypoints):
+                    if np.isin(tpl.grasp_region(int(kv), params.keypoint_radius), held).any():
+                        keypoints[k] = np.nan
+
+            def match_controls(mesh, m, prm, exclude=()):
+                return match_hf(mesh, m, prm, exclude=np.r_[np.asarray(exclude, np.int64), held])
+
+            hfm.match_controls = match_controls
+            try:
+                return step_hf(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+            finally:
+                hfm.match_controls = match_hf
+
+        hfm.hfm_step = hfm_step
+    if a.guard_pairs:  # with any variant: what the first fit's new intersecting triangles are
+        guard_in = hfm._guard
+
+        def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
+            pairs = hfm.self_intersections(first[0], tpl.faces)
+            if len(pairs) > base:
+                held = set(np.asarray(hand[0] if hand is not None else [], np.int64).tolist())
+                fu = tpl.uv[tpl.faces, 0].mean(axis=1)  # each face's u
+                fh = np.array([sum(int(v) in held for v in f) for f in tpl.faces])  # each face's held corners
+                fs.setdefault("pairs", []).append((fs["frame"].index, len(pairs) - base, sorted({(round(float(fu[i]), 2), int(fh[i]), round(float(fu[j]), 2), int(fh[j])) for i, j in pairs})[:12]))
+            out = guard_in(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
+            if len(pairs) > base:
+                fs["pairs"][-1] += (out[2],)
+            return out
+
+        hfm._guard = _guard
 
     log = logger(a.log)
-    st = segment_start(a.key, a.method)
+    st = segment_start(a.key, a.method, a.start)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
         st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held"))
     if a.set:
@@ -825,6 +875,8 @@ def main() -> None:
         a.save.mkdir(parents=True, exist_ok=True)
         np.save(a.save / "last.npy", r.positions)
         (a.save / "held.json").write_text(json.dumps(r.extra["held"]))
+        if hfm.METHODS[a.method].use_keypoints:  # no retrain in a replay: the detector it started with
+            shutil.copyfile(st["detector"], a.save / "detector.pt")
         pd.DataFrame(rows).to_csv(a.save / "frames.csv", index=False)
     new = pd.DataFrame(rows).set_index("frame")
     old = stored_errors(spec.case, new.index)
@@ -844,6 +896,8 @@ def main() -> None:
             log(f"  {row}")
     if a.variant == "guard_log":
         log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
+    if a.guard_pairs:
+        log(f"RESULT guard pairs (frame, new pairs, [(u, held corners, u, held corners)] of up to 12, note): {fs.get('pairs', [])}")
     if a.variant == "hand_rows":
         log(f"RESULT hand_rows (frame, held, held after the fill): {fs['drops']}")
     if a.variant in ("hand_knn", "hand_rigid"):

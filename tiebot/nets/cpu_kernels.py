@@ -9,7 +9,8 @@ trained on one machine differs from the one trained on another with the same see
 against 0.0713 m), while the simulator's outputs (`data/demo`) were bit-identical; five
 training steps of the PointNet++ there gave other weights with oneDNN capped at AVX2 than
 uncapped, and (oneDNN off) with MKL's own choice than with MKL pinned to AVX2 or AVX-512, while
-ATen's AVX2 and AVX-512 kernels agreed (docs/keypoints.md).
+ATen's AVX2 and AVX-512 kernels agreed. With the pin that box wrote the committed
+`initial.pt` to the bit (docs/keypoints.md): the earlier boxes had trained on AVX2 kernels.
 
 :func:`pin_cpu_kernels` caps all three at AVX2 (every x86-64 processor since 2013-2015 has it)
 before the first tensor operation. A variable already set in the environment is left as it is,
