@@ -65,18 +65,18 @@ def _digest(*parts) -> str:
 
 def code_digest() -> str:
     """A hash of the source of the modules a fitted frame depends on (HFM, the simulator, the
-    keypoint detector and its retraining, this stage): a resumed run must not keep frames that
+    keypoint detector, its CPU kernels and its retraining, this stage): a resumed run must not keep frames that
     older code made (DVC reruns the stage after a code change, but the outputs persist)."""
     import inspect
     import sys
 
     from tiebot.cloth import keypoint_frames, sim, template, topology
-    from tiebot.nets import keypoint_train, pointnet2
+    from tiebot.nets import cpu_kernels, keypoint_train, pointnet2
     from tiebot.perception import flow, hand, keypoints
-    from tiebot.real2sim import hfm, keypoint_data, keypoint_retrain
+    from tiebot.real2sim import hand_hold, hfm, keypoint_data, keypoint_retrain
 
-    mods = (hfm, sim, template, topology, keypoint_frames, keypoints, hand, flow, keypoint_retrain, keypoint_data, pointnet2,
-            keypoint_train)
+    mods = (hfm, hand_hold, sim, template, topology, keypoint_frames, keypoints, hand, flow, keypoint_retrain, keypoint_data,
+            pointnet2, keypoint_train, cpu_kernels)
     h = hashlib.sha256()
     for m in (*mods, sys.modules[__name__]):
         h.update(Path(inspect.getfile(m)).read_bytes())
