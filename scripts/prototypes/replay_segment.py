@@ -85,7 +85,8 @@ Variants:
         ``--guard-pairs`` (any variant): logs each guarded frame's new intersecting face pairs.
         Measured 2026-12-20 (Ours, knot-2, one start, m): loop 0.0185, hand_rows 0.0234 (tip lost
         at 26), hand_rows --hand-first 0.0203 (tip kept to 31, 1.2-1.5 cm, lost when let go at
-        32). Not adopted (docs/real2sim.md, step 6).
+        32); but fold-0 0.0216 -> 0.0398, ring_lift-0 0.0143 -> 0.0210 (stored starts). Not
+        adopted (docs/real2sim.md, step 6).
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
