@@ -758,9 +758,7 @@ def main() -> None:
     if a.hidden_margin != "params":
         margin = None if a.hidden_margin == "null" else float(a.hidden_margin)
         params = params.model_copy(update={"hand": params.hand.model_copy(update={"hidden_margin": margin})})
-    if a.start is not None:
-        start, held = np.load(a.start / "last.npy"), json.loads((a.start / "held.json").read_text())
-    elif a.variant == "perturb" or a.perturb:  # a chained segment (--start) is not perturbed again
+    if a.start is None and (a.variant == "perturb" or a.perturb):  # a chained segment (--start, read by segment_start) is not perturbed again
         start = start + np.random.default_rng(a.noise_seed).normal(0.0, a.noise, start.shape)
     detect = None
     if hfm.METHODS[a.method].use_keypoints:

@@ -7,7 +7,7 @@ from tiebot.cloth.template import make_tie
 from tiebot.config import Config
 from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hand_hold import hand_grasp
-from tiebot.real2sim.hfm import HFMParams, surface_samples
+from tiebot.real2sim.hfm import HFMParams, surface_points, surface_samples
 
 
 @pytest.fixture(scope="module")
@@ -19,8 +19,7 @@ def world():
 
 
 def cloud_of(tpl, positions, n=3000, seed=0):
-    face, bary = surface_samples(tpl, n, seed)
-    return np.einsum("nk,nkd->nd", bary, positions[tpl.faces[face]])
+    return surface_points(positions, tpl.faces, surface_samples(tpl, n, seed))
 
 
 def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):

@@ -11,7 +11,7 @@ from dataclasses import replace
 from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hfm_step,
                                  inextensible_controls, match_controls,
-                                 surface_samples)
+                                 surface_points, surface_samples)
 
 
 @pytest.fixture(scope="module")
@@ -26,8 +26,7 @@ def world():
 
 
 def cloud_of(tpl, positions, n=3000, seed=0):
-    face, bary = surface_samples(tpl, n, seed)
-    return np.einsum("nk,nkd->nd", bary, positions[tpl.faces[face]])
+    return surface_points(positions, tpl.faces, surface_samples(tpl, n, seed))
 
 
 def test_matches_become_controls_with_their_displacement(world):
