@@ -245,6 +245,7 @@ def main() -> None:
     ap.add_argument("--model-mode", default="fill", help="model_flow: fill (the model's matches, frame-to-frame ones elsewhere) or only")
     ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
     ap.add_argument("--hand-first", action="store_true", help="with any variant: no key region or match control takes a vertex the hand holds")
+    ap.add_argument("--hand-fate", action="store_true", help="with any variant: log what becomes of the held vertices in each fit (key region, control, dropped, free)")
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
@@ -707,6 +708,26 @@ def main() -> None:
             return out, mesh[out] + disp[src]
 
         hfm.hand_grasp = hand_grasp
+    elif a.variant == "hand_stray":
+        from scipy.spatial import cKDTree
+
+        from tiebot.perception.hand import HandMotion
+
+        hands_in = HandMotion.hands
+        min_pts = load_cfg().mesh_sequence.hfm.hand.min_points
+
+        def hands(self, gap):
+            label = hands_in(self, gap)
+            ids, n = np.unique(label, return_counts=True)
+            real = np.isin(label, ids[n >= min_pts])
+            if real.any() and not real.all():  # a stray point joins the hand nearest it
+                stray = np.nonzero(~real)[0]
+                fs["drops"].append((fs["frame"].index, int(len(stray)), int(len(ids))))
+                label = label.copy()
+                label[stray] = label[np.nonzero(real)[0][cKDTree(self.start[real]).query(self.start[stray])[1]]]
+            return label
+
+        HandMotion.hands = hands
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
     if a.hand_first:  # with any variant: the hand's held vertices are neither key regions nor match controls
@@ -746,6 +767,42 @@ def main() -> None:
             return out
 
         hfm._guard = _guard
+
+    if a.hand_fate:  # with any variant: what becomes of each held vertex in each fit
+        from scipy.spatial import cKDTree
+
+        step_fate, inext_fate, grasp_fate = hfm.hfm_step, hfm._inextensible, hfm.hand_grasp
+        ctx = {}
+
+        def hand_grasp(mesh, motion, held, params):
+            held, targets = grasp_fate(mesh, motion, held, params)
+            ctx["hands"] = 0
+            if len(held) and params.motion == "hand":
+                label = motion.hands(params.hand_gap)
+                ctx["hands"] = len(np.unique(label[cKDTree(motion.start).query(mesh[held])[1]]))
+            return held, targets
+
+        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
+            out = inext_fate(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
+            held = ctx.get("held", np.zeros(0, np.int64))
+            r_in = np.concatenate(regions) if regions else np.zeros(0, np.int64)
+            r_out = np.concatenate(out[0]) if out[0] else np.zeros(0, np.int64)
+            v = np.asarray(verts, np.int64)[:checked]
+            kept = v[out[5][:checked]]
+            fate = {"region": np.isin(held, r_out), "region dropped": np.isin(held, r_in) & ~np.isin(held, r_out),
+                    "control": np.isin(held, kept), "control dropped": np.isin(held, v) & ~np.isin(held, kept) & ~np.isin(held, r_in),
+                    "cloud_drop": np.isin(held, np.asarray(cloud_drop, np.int64)) & ~np.isin(held, np.r_[r_in, v])}
+            free = ~np.any(list(fate.values()), axis=0) if len(held) else np.zeros(0, bool)
+            if len(held):
+                fs.setdefault("fate", []).append((fs["frame"].index, ctx.get("hands", 0), int(len(held)))
+                                                 + tuple(int(m.sum()) for m in fate.values()) + (int(free.sum()),))
+            return out
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            ctx["held"] = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
+            return step_fate(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+
+        hfm.hand_grasp, hfm._inextensible, hfm.hfm_step = hand_grasp, _inextensible, hfm_step
 
     log = logger(a.log)
     st = segment_start(a.key, a.method, a.start)
@@ -897,6 +954,11 @@ def main() -> None:
         log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
     if a.guard_pairs:
         log(f"RESULT guard pairs (frame, new pairs, [(u, held corners, u, held corners)] of up to 12, note): {fs.get('pairs', [])}")
+    if a.hand_fate:
+        log("RESULT hand fate (frame, hands, held, in a key region, in a dropped key region, match or hand control, "
+            "control dropped by the stretch check, in cloud_drop, free), every fit: " + str(fs.get("fate", [])))
+    if a.variant == "hand_stray":
+        log(f"RESULT hand_stray (frame, stray points, clusters before): {fs['drops']}")
     if a.variant == "hand_rows":
         log(f"RESULT hand_rows (frame, held, held after the fill): {fs['drops']}")
     if a.variant in ("hand_knn", "hand_rigid"):

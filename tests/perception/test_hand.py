@@ -85,3 +85,26 @@ def test_frame_hand_takes_the_hand_pixels_of_one_frame_with_their_colours():
     f.depth = None
     with pytest.raises(ValueError, match="frame 0"):
         frame_hand(calib, f, HandConfig())
+
+
+def test_a_lone_point_far_from_the_hand_is_not_a_second_hand():
+    """Single linkage parts two hands 20 cm apart, but a lone point 6 cm below one hand (as
+    knot-2 frames 23-26 had: a stray pixel between the gripper and the table) joins the hand
+    nearest it, unless one point is allowed to be a hand."""
+    from tiebot.perception.hand import HandMotion
+
+    g = np.stack(np.meshgrid(np.linspace(0, 0.03, 4), np.linspace(0, 0.03, 4)), -1).reshape(-1, 2)
+    a = np.c_[g, np.full(len(g), 0.12)]
+    b = a + [0.2, 0.0, 0.0]
+    stray = np.array([[0.0, 0.0, 0.06]])
+    start = np.r_[a, b, stray]
+    motion = HandMotion(start, start + 0.01, np.zeros((0, 3)))
+    raw = motion.hands(0.05)
+    assert len(np.unique(raw)) == 3 and raw[-1] not in raw[:-1]
+    label = motion.hands(0.05, min_points=5)
+    assert len(np.unique(label)) == 2
+    assert label[-1] == label[0] and label[0] != label[len(a)]
+    np.testing.assert_array_equal(label[:-1], raw[:-1])  # the real hands keep their labels
+    # No cluster big enough to be a hand: the labels stay as they were.
+    few = HandMotion(start[[0, len(a), -1]], start[[0, len(a), -1]], np.zeros((0, 3)))
+    np.testing.assert_array_equal(few.hands(0.05, min_points=5), few.hands(0.05))

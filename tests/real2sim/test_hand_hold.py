@@ -98,3 +98,28 @@ def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world
     assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, open_view), [], hp)[0]) == 0
     off = hp.model_copy(update={"hidden_margin": None})
     assert len(hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], off)[0]) == 0
+
+
+def test_cloth_nearest_a_stray_hand_point_moves_with_the_hand(world):
+    """A lone hand point near part of the hidden tip (a stray pixel, moving on its own) is no
+    hand of its own: every held vertex moves by the one hand's mean motion, so the tip keeps its
+    shape (knot-2 frame 26: sheared, then dropped by the topology guard, without this)."""
+    _, tpl, _, rest = world
+    u = tpl.uv[:, 0]
+    tip, out_of_view = u > 0.95, u > 0.85
+    cloud = cloud_of(tpl, rest)
+    hidden = cloud[~out_of_view[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
+    hand = rest[tip] + [0.0, 0.0, 0.02]
+    far = np.nonzero(out_of_view & ~tip)[0]
+    lone = far[np.argmin(np.abs(u[far] - 0.88))]  # 5 cm and more from the hand's points
+    stray = rest[[lone]] + [0.0, 0.0, 0.01]
+    step = [0.03, 0.0, 0.0]
+    motion = HandMotion(np.r_[hand, stray], np.r_[hand + step, stray + [0.02, 0.01, 0.01]], hidden)
+    hp = HFMParams().hand
+    assert hp.min_points > 1 and len(np.unique(motion.hands(hp.hand_gap))) == 2
+    held, targets = hand_grasp(rest, motion, [], hp)
+    assert tip[held].sum() >= tip.sum() - 1 and lone in held
+    mean = (motion.end - motion.start).mean(axis=0)
+    np.testing.assert_allclose(targets - rest[held], np.tile(mean, (len(held), 1)), atol=1e-12)
+    _, apart = hand_grasp(rest, motion, [], hp.model_copy(update={"min_points": 1}))
+    assert np.ptp(apart - rest[held], axis=0).max() > 0.005  # the old rule: the stray point's cloth moved on its own

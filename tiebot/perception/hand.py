@@ -39,15 +39,30 @@ class HandMotion:
     def seen(self) -> bool:
         return len(self.start) > 0
 
-    def hands(self, gap: float) -> np.ndarray:
+    def hands(self, gap: float, min_points: int = 1) -> np.ndarray:
         """(H,) a label per hand point: single-linkage clusters of ``start`` whose points lie
         within ``gap`` m of another of theirs, one per hand (two hands, or a hand and a far arm
-        part, come apart)."""
+        part, come apart).
+
+        A cluster of fewer than ``min_points`` points is no hand: each of its points takes the
+        label of the nearest point of a cluster that is one (labels unchanged where none is).
+        Why: in the knot a lone point 1.7-3.4 cm above the table, 5-6 cm below the gripper,
+        came apart as a second "hand" in knot-2's frames 23-26; the held cloth nearest it moved
+        by that one point's flow (3-7 mm off the gripper's motion, which the held cloth truly
+        followed to 2 mm), was sheared against the rest of the carried tip, and the topology
+        guard dropped the hand's controls, leaving the tip 10-17 cm behind (docs/real2sim.md).
+        """
         if len(self.start) < 2:
             return np.zeros(len(self.start), np.int64)
         from scipy.cluster.hierarchy import fclusterdata
 
-        return fclusterdata(np.asarray(self.start, np.float64), gap, criterion="distance", method="single").astype(np.int64)
+        label = fclusterdata(np.asarray(self.start, np.float64), gap, criterion="distance", method="single").astype(np.int64)
+        ids, counts = np.unique(label, return_counts=True)
+        real = np.isin(label, ids[counts >= min_points])
+        if real.any() and not real.all():
+            stray = np.nonzero(~real)[0]
+            label[stray] = label[np.nonzero(real)[0][cKDTree(self.start[real]).query(self.start[stray])[1]]]
+        return label
 
     def hidden(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(N,) whether frame t-1's depth lies more than ``margin`` m in front of each point

@@ -36,7 +36,8 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
     within ``hold_radius``; once held it stays held while unseen and while
     the hand is in view. With ``motion`` 'hand' the held vertices nearest one hand (its points
-    clustered, :meth:`HandMotion.hands`) all move by that hand's mean motion; with 'local' each
+    clustered, :meth:`HandMotion.hands`; a cluster of fewer than ``min_points`` points is no
+    hand) all move by that hand's mean motion; with 'local' each
     by the median motion of the hand points within ``motion_radius`` (all the hand's points if
     none is). A frame with no hand in view lets go
     of everything: a vertex held then would be pinned where Y_{t-1} has it with nothing to
@@ -62,7 +63,7 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         # One motion per hand: per-vertex medians differ across a hand (fingers, palm and arm
         # move apart as it turns), and pinning neighbours to them tears the held cloth apart
         # (ring_lift: held edges 6.8x their rest length, frame after frame; docs/real2sim.md).
-        label = motion.hands(params.hand_gap)
+        label = motion.hands(params.hand_gap, params.min_points)
         owner = label[hand.query(mesh[held])[1]]
         disp = np.zeros((len(held), 3))
         for c in np.unique(owner):
