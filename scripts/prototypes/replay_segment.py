@@ -87,6 +87,14 @@ Variants:
         at 26), hand_rows --hand-first 0.0203 (tip kept to 31, 1.2-1.5 cm, lost when let go at
         32); but fold-0 0.0216 -> 0.0398, ring_lift-0 0.0143 -> 0.0210 (stored starts). Not
         adopted (docs/real2sim.md, step 6).
+    hand_stray: a hand cluster of fewer than ``hand.min_points`` points takes the label of the
+        nearest real hand. Measured 2026-12-20 (Ours, stored starts, stored -> variant, m):
+        knot-2 0.0295 -> 0.0212, flip-0 0.0091 -> 0.0080, ring_lift-0 0.0143 -> 0.0140, fold-0
+        0.0216 -> 0.0337 (inside its draw band, 0.0216-0.0715). Adopted as
+        ``HandMotion.hands(gap, min_points)``: with the pipeline since then it changes nothing.
+        ``--hand-fate`` (any variant) logs, for every fit, the hands, the held vertices and what
+        became of them (key region, a dropped key region, control, dropped by the stretch check,
+        in ``cloud_drop``, free): it found the two-cluster shear at knot-2 frame 26.
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -123,7 +131,10 @@ Variants:
         near-only with the turn ring_lift-0 0.0146, knot-2 0.0217, fold-0 0.0930; near-only
         translation ring_lift-0 0.0151, knot-2 0.0242, fold-0 0.0694, flip-0 0.0121. Translation
         only adopted as ``hand.motion: hand`` (166a1e3); with it this variant and --max-turn 0
-        reproduce the pipeline (ring_lift-0 0.0115). ``--ransac 0.01`` (each hand's turn by
+        reproduce the pipeline (ring_lift-0 0.0115). Those turns were fitted to every 5 cm cluster,
+        lone points too (a 1-2 point cluster took its own translation, shearing the held cloth:
+        ``hand_stray``); since 2026-12-20 the variant uses the pipeline's hands (``--raw-hands``:
+        the old clusters), not yet measured so. ``--ransac 0.01`` (each hand's turn by
         Open3D's correspondence RANSAC, then Kabsch on its inliers), measured 2026-12-18 (Ours,
         9fc353f's stored starts, stored -> variant, m): knot-2 0.0245 -> 0.0229, fold-0 0.0639 ->
         0.0606, ring_lift-0 0.0115 -> 0.0118, flip-0 0.0099 -> 0.0107: two up, two down, inside
@@ -239,12 +250,16 @@ def main() -> None:
     ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
     ap.add_argument("--max-turn", type=float, default=0.5, help="hand_rigid: rad; a larger turn of a hand between frames is taken as none")
     ap.add_argument("--ransac", type=float, default=0.0, help="hand_rigid: m; > 0 fits each hand's motion by RANSAC (Open3D) with this inlier distance")
+    ap.add_argument("--raw-hands", action="store_true", help="hand_rigid: every 5 cm cluster is a hand, a lone point too (before 2026-12-20)")
     ap.add_argument("--near-only", action="store_true", help="hand_rigid: fit each hand's motion to its points within motion_radius of a held vertex")
     ap.add_argument("--knn", type=int, default=10, help="hand_knn: hand points a far held vertex follows")
     ap.add_argument("--relax-steps", type=int, default=10, help="relax: simulator steps after every pin is let go")
     ap.add_argument("--model-mode", default="fill", help="model_flow: fill (the model's matches, frame-to-frame ones elsewhere) or only")
     ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
     ap.add_argument("--hand-first", action="store_true", help="with any variant: no key region or match control takes a vertex the hand holds")
+    ap.add_argument("--cloud-log", action="store_true", help="with any variant: log the material each cloud control pulls against the truth's at its point")
+    ap.add_argument("--votes", type=int, default=2, help="cloud_vote: cloud controls a match or hand control must be unreachable from to be dropped")
+    ap.add_argument("--vote-hand", action="store_true", help="cloud_vote: the hand's controls are voted on too")
     ap.add_argument("--hand-fate", action="store_true", help="with any variant: log what becomes of the held vertices in each fit (key region, control, dropped, free)")
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
@@ -593,7 +608,9 @@ def main() -> None:
             if not len(held):
                 return held, targets
             p0, p1 = np.asarray(motion.start, np.float64), np.asarray(motion.end, np.float64)
-            lab = fclusterdata(p0, 0.05, criterion="distance", method="single") if len(p0) > 1 else np.ones(len(p0), int)
+            # the pipeline's hands (since 2026-12-20 a lone point is no hand); --raw-hands: every cluster
+            lab = (fclusterdata(p0, 0.05, criterion="distance", method="single") if len(p0) > 1 else np.ones(len(p0), int)) \
+                if a.raw_hands else motion.hands(params.hand_gap, params.min_points)
             owner = lab[cKDTree(p0).query(mesh[held])[1]]
             near = np.ones(len(p0), bool)
             if a.near_only:  # the hand points near what it holds (the fingers), not the arm
@@ -728,6 +745,38 @@ def main() -> None:
             return label
 
         HandMotion.hands = hands
+    elif a.variant == "cloud_vote":
+        inext_cv = hfm._inextensible
+
+        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
+            """A match or hand control that --votes or more cloud controls (at their nearest
+            vertices) cannot reach without stretching the cloth is dropped before the check."""
+            verts, targets = np.asarray(verts, np.int64), np.reshape(np.asarray(targets, np.float64), (-1, 3))
+            if params.max_strain is None or not 0 < checked < len(verts):
+                return inext_cv(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
+            g = np.linalg.norm(tpl.vertices[verts[:checked]][:, None] - tpl.vertices[verts[checked:]][None], axis=-1)
+            exc = np.linalg.norm(targets[:checked][:, None] - targets[checked:][None], axis=-1) - (1 + params.max_strain) * g - params.strain_tol
+            bad = (exc > 0).sum(axis=1) >= a.votes
+            if not a.vote_hand:  # the hand's controls are not voted on: a carried part has cloud near it that other cloth explains
+                bad &= ~np.isin(verts[:checked], fs.get("hand_now", np.zeros(0, np.int64)))
+            if not bad.any():
+                return inext_cv(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
+            fs["drops"].append((fs["frame"].index, [round(float(tpl.uv[v, 0]), 2) for v in verts[:checked][bad]]))
+            idx = np.r_[np.nonzero(~bad)[0], np.arange(checked, len(verts))]
+            out = inext_cv(tpl, previous, regions, centres, goals, verts[idx], targets[idx], checked - int(bad.sum()), params, cloud_drop)
+            keep = np.zeros(len(verts), bool)
+            keep[idx] = out[5]
+            v, t = verts.copy(), targets.copy()
+            v[idx], t[idx] = out[3], out[4]
+            return out[0], out[1], out[2], v, t, keep
+
+        step_cv = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            fs["hand_now"] = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
+            return step_cv(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+
+        hfm._inextensible, hfm.hfm_step = _inextensible, hfm_step
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
     if a.hand_first:  # with any variant: the hand's held vertices are neither key regions nor match controls
@@ -768,6 +817,32 @@ def main() -> None:
 
         hfm._guard = _guard
 
+    if a.cloud_log:  # with any variant: which material each cloud control pulls, against the truth's at its point
+        inext_cl = hfm._inextensible
+
+        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
+            out = inext_cl(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
+            f = fs["frame"]
+            gt = transfer(fs["ttpl"].uv, fs["ttpl"].faces, fs["truth"].frames[f.index].mesh_gt[0], tpl.uv)
+            v_in, v_out, keep = np.asarray(verts, np.int64), out[3], out[5]
+            u = tpl.uv[:, 0]
+            rows = []
+            keys = np.array([np.intersect1d(r, tpl.keypoints)[0] for r in regions], np.int64)
+            allv = np.r_[keys, v_in[:checked]]
+            allt = np.r_[np.reshape([g.position for g in goals], (-1, 3)), np.reshape(targets, (-1, 3))[:checked]]
+            ok = hfm.inextensible_controls(tpl.vertices[allv], allt, params.max_strain, params.strain_tol) if params.max_strain is not None else np.ones(len(allv), bool)
+            for i in range(checked, len(v_in)):
+                t = np.reshape(targets, (-1, 3))[i]
+                true_u = float(u[np.argmin(np.linalg.norm(gt - t, axis=1))])
+                # what kept the nearest vertex from its point: the kept controls it could not reach (u, excess cm)
+                reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[v_in[i]] - tpl.vertices[allv[ok]], axis=1) + params.strain_tol
+                exc = np.linalg.norm(t - allt[ok], axis=1) - reach
+                block = sorted(((round(float(u[allv[ok][j]]), 2), round(100 * float(exc[j]), 1)) for j in np.nonzero(exc > 0)[0]), key=lambda x: -x[1])[:3]
+                rows.append((round(true_u, 2), round(float(u[v_in[i]]), 2), round(float(u[v_out[i]]), 2) if keep[i] else None, block))
+            fs.setdefault("cloud", []).append((f.index, rows))
+            return out
+
+        hfm._inextensible = _inextensible
     if a.hand_fate:  # with any variant: what becomes of each held vertex in each fit
         from scipy.spatial import cKDTree
 
@@ -954,9 +1029,15 @@ def main() -> None:
         log(f"RESULT guard (frame, new intersecting pairs, held, held near them, u range near them): {fs['drops']}")
     if a.guard_pairs:
         log(f"RESULT guard pairs (frame, new pairs, [(u, held corners, u, held corners)] of up to 12, note): {fs.get('pairs', [])}")
+    if a.cloud_log:
+        log("RESULT cloud controls (frame, [(true u at the target, u of the nearest free vertex, u of the vertex pulled or None: dropped, [(u, cm over its reach) of up to 3 kept controls the nearest vertex could not reach from its point])]), every fit:")
+        for row in fs.get("cloud", []):
+            log(f"  {row}")
     if a.hand_fate:
         log("RESULT hand fate (frame, hands, held, in a key region, in a dropped key region, match or hand control, "
             "control dropped by the stretch check, in cloud_drop, free), every fit: " + str(fs.get("fate", [])))
+    if a.variant == "cloud_vote":
+        log(f"RESULT cloud_vote (frame, [u of the match or hand controls dropped]): {fs['drops']}")
     if a.variant == "hand_stray":
         log(f"RESULT hand_stray (frame, stray points, clusters before): {fs['drops']}")
     if a.variant == "hand_rows":
