@@ -95,6 +95,13 @@ Variants:
         ``--hand-fate`` (any variant) logs, for every fit, the hands, the held vertices and what
         became of them (key region, a dropped key region, control, dropped by the stretch check,
         in ``cloud_drop``, free): it found the two-cluster shear at knot-2 frame 26.
+    cloud_vote: a match control that ``--votes`` (2) or more cloud controls, at their nearest
+        vertices, cannot reach without stretching the cloth is dropped before the stretch check
+        (the hand's controls exempt unless ``--vote-hand``). ``--cloud-log`` (any variant) logs
+        which material each cloud control pulls against the truth's at its point and which kept
+        controls blocked its nearest vertex. Measured 2026-12-20 (Ours, one draw, m): knot-1
+        0.0076 -> 0.0043, knot-2 chained 0.0183 (pipeline 0.0212), flip-0 0.0080 (=),
+        ring_lift-0 0.0140 -> 0.0197; --vote-hand knot-2 0.0359. Not adopted yet (docs/real2sim.md).
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
