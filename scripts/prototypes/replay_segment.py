@@ -87,12 +87,12 @@ Variants:
         at 26), hand_rows --hand-first 0.0203 (tip kept to 31, 1.2-1.5 cm, lost when let go at
         32); but fold-0 0.0216 -> 0.0398, ring_lift-0 0.0143 -> 0.0210 (stored starts). Not
         adopted (docs/real2sim.md, step 6).
-    hand_stray: a hand cluster of fewer than ``hand.min_points`` points takes the label of the
-        nearest real hand. Measured 2026-12-20 (Ours, stored starts, stored -> variant, m):
-        knot-2 0.0295 -> 0.0212, flip-0 0.0091 -> 0.0080, ring_lift-0 0.0143 -> 0.0140, fold-0
-        0.0216 -> 0.0337 (inside its draw band, 0.0216-0.0715). Adopted as
-        ``HandMotion.hands(gap, min_points)``: with the pipeline since then it changes nothing.
-        ``--hand-fate`` (any variant) logs, for every fit, the hands, the held vertices and what
+    (hand_stray, measured 2026-12-20 and removed: a hand cluster of fewer than
+        ``hand.min_points`` points takes the label of the nearest real hand. Ours, stored starts,
+        stored -> variant, m: knot-2 0.0295 -> 0.0212, flip-0 0.0091 -> 0.0080, ring_lift-0
+        0.0143 -> 0.0140, fold-0 0.0216 -> 0.0337 (inside its draw band, 0.0216-0.0715). Adopted
+        as ``HandMotion.hands(gap, min_points)``.)
+    ``--hand-fate`` (any variant) logs, for every fit, the hands, the held vertices and what
         became of them (key region, a dropped key region, control, dropped by the stretch check,
         in ``cloud_drop``, free): it found the two-cluster shear at knot-2 frame 26.
     cloud_vote: a match control that ``--votes`` (2) or more cloud controls, at their nearest
@@ -141,7 +141,7 @@ Variants:
         reproduce the pipeline (ring_lift-0 0.0115). Those turns were fitted to every 5 cm cluster,
         lone points too (a 1-2 point cluster took its own translation, shearing the held cloth:
         ``hand_stray``); since 2026-12-20 the variant uses the pipeline's hands (``--raw-hands``:
-        the old clusters), not yet measured so. ``--ransac 0.01`` (each hand's turn by
+        the old clusters); measured so 2026-12-20 on flip-0 only (stored start): 0.0086 against the pipeline's 0.0080. ``--ransac 0.01`` (each hand's turn by
         Open3D's correspondence RANSAC, then Kabsch on its inliers), measured 2026-12-18 (Ours,
         9fc353f's stored starts, stored -> variant, m): knot-2 0.0245 -> 0.0229, fold-0 0.0639 ->
         0.0606, ring_lift-0 0.0115 -> 0.0118, flip-0 0.0099 -> 0.0107: two up, two down, inside
@@ -226,6 +226,15 @@ def segment_start(key: str, method: str, start: Path | None = None) -> dict:
             "start": _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl),
             "held": json.loads((prev_dir / "held.json").read_text()) if spec.index else [],
             "detector": Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt"}
+
+
+def stretch_excess(rest_a, targets_a, rest_b, targets_b, params) -> np.ndarray:
+    """(A, B) m by which each pair of controls' targets lie farther apart than the cloth between
+    them can reach (``hfm.inextensible_controls``' rule: ``(1 + max_strain)`` times the rest
+    distance plus ``strain_tol``); > 0: in conflict."""
+    g = np.linalg.norm(np.asarray(rest_a)[:, None] - np.asarray(rest_b)[None], axis=-1)
+    d = np.linalg.norm(np.asarray(targets_a)[:, None] - np.asarray(targets_b)[None], axis=-1)
+    return d - (1 + params.max_strain) * g - params.strain_tol
 
 
 def stored_errors(case: str, frames):
@@ -601,7 +610,6 @@ def main() -> None:
 
         hfm.hfm_step = hfm_step
     elif a.variant == "hand_rigid":
-        from scipy.cluster.hierarchy import fclusterdata
         from scipy.spatial import cKDTree
         from scipy.spatial.transform import Rotation as _R
 
@@ -615,9 +623,8 @@ def main() -> None:
             if not len(held):
                 return held, targets
             p0, p1 = np.asarray(motion.start, np.float64), np.asarray(motion.end, np.float64)
-            # the pipeline's hands (since 2026-12-20 a lone point is no hand); --raw-hands: every cluster
-            lab = (fclusterdata(p0, 0.05, criterion="distance", method="single") if len(p0) > 1 else np.ones(len(p0), int)) \
-                if a.raw_hands else motion.hands(params.hand_gap, params.min_points)
+            # the pipeline's hands (since 2026-12-20 a lone point is no hand); --raw-hands: every cluster one
+            lab = motion.hands(params.hand_gap, 1 if a.raw_hands else params.min_points)
             owner = lab[cKDTree(p0).query(mesh[held])[1]]
             near = np.ones(len(p0), bool)
             if a.near_only:  # the hand points near what it holds (the fingers), not the arm
@@ -732,26 +739,6 @@ def main() -> None:
             return out, mesh[out] + disp[src]
 
         hfm.hand_grasp = hand_grasp
-    elif a.variant == "hand_stray":
-        from scipy.spatial import cKDTree
-
-        from tiebot.perception.hand import HandMotion
-
-        hands_in = HandMotion.hands
-        min_pts = load_cfg().mesh_sequence.hfm.hand.min_points
-
-        def hands(self, gap):
-            label = hands_in(self, gap)
-            ids, n = np.unique(label, return_counts=True)
-            real = np.isin(label, ids[n >= min_pts])
-            if real.any() and not real.all():  # a stray point joins the hand nearest it
-                stray = np.nonzero(~real)[0]
-                fs["drops"].append((fs["frame"].index, int(len(stray)), int(len(ids))))
-                label = label.copy()
-                label[stray] = label[np.nonzero(real)[0][cKDTree(self.start[real]).query(self.start[stray])[1]]]
-            return label
-
-        HandMotion.hands = hands
     elif a.variant == "cloud_vote":
         inext_cv = hfm._inextensible
 
@@ -761,8 +748,7 @@ def main() -> None:
             verts, targets = np.asarray(verts, np.int64), np.reshape(np.asarray(targets, np.float64), (-1, 3))
             if params.max_strain is None or not 0 < checked < len(verts):
                 return inext_cv(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
-            g = np.linalg.norm(tpl.vertices[verts[:checked]][:, None] - tpl.vertices[verts[checked:]][None], axis=-1)
-            exc = np.linalg.norm(targets[:checked][:, None] - targets[checked:][None], axis=-1) - (1 + params.max_strain) * g - params.strain_tol
+            exc = stretch_excess(tpl.vertices[verts[:checked]], targets[:checked], tpl.vertices[verts[checked:]], targets[checked:], params)
             bad = (exc > 0).sum(axis=1) >= a.votes
             if not a.vote_hand:  # the hand's controls are not voted on: a carried part has cloud near it that other cloth explains
                 bad &= ~np.isin(verts[:checked], fs.get("hand_now", np.zeros(0, np.int64)))
@@ -777,13 +763,7 @@ def main() -> None:
             v[idx], t[idx] = out[3], out[4]
             return out[0], out[1], out[2], v, t, keep
 
-        step_cv = hfm.hfm_step
-
-        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
-            fs["hand_now"] = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
-            return step_cv(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
-
-        hfm._inextensible, hfm.hfm_step = _inextensible, hfm_step
+        hfm._inextensible = _inextensible
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
     if a.hand_first:  # with any variant: the hand's held vertices are neither key regions nor match controls
@@ -842,8 +822,7 @@ def main() -> None:
                 t = np.reshape(targets, (-1, 3))[i]
                 true_u = float(u[np.argmin(np.linalg.norm(gt - t, axis=1))])
                 # what kept the nearest vertex from its point: the kept controls it could not reach (u, excess cm)
-                reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[v_in[i]] - tpl.vertices[allv[ok]], axis=1) + params.strain_tol
-                exc = np.linalg.norm(t - allt[ok], axis=1) - reach
+                exc = stretch_excess(tpl.vertices[[v_in[i]]], t[None], tpl.vertices[allv[ok]], allt[ok], params)[0]
                 block = sorted(((round(float(u[allv[ok][j]]), 2), round(100 * float(exc[j]), 1)) for j in np.nonzero(exc > 0)[0]), key=lambda x: -x[1])[:3]
                 rows.append((round(true_u, 2), round(float(u[v_in[i]]), 2), round(float(u[v_out[i]]), 2) if keep[i] else None, block))
             fs.setdefault("cloud", []).append((f.index, rows))
@@ -853,20 +832,18 @@ def main() -> None:
     if a.hand_fate:  # with any variant: what becomes of each held vertex in each fit
         from scipy.spatial import cKDTree
 
-        step_fate, inext_fate, grasp_fate = hfm.hfm_step, hfm._inextensible, hfm.hand_grasp
-        ctx = {}
-
+        inext_fate, grasp_fate = hfm._inextensible, hfm.hand_grasp
         def hand_grasp(mesh, motion, held, params):
             held, targets = grasp_fate(mesh, motion, held, params)
-            ctx["hands"] = 0
-            if len(held) and params.motion == "hand":
-                label = motion.hands(params.hand_gap)
-                ctx["hands"] = len(np.unique(label[cKDTree(motion.start).query(mesh[held])[1]]))
+            fs["hands_now"] = 0
+            if len(held) and params.motion == "hand":  # the hands the held cloth follows, as hand_grasp counts them
+                label = motion.hands(params.hand_gap, params.min_points)
+                fs["hands_now"] = len(np.unique(label[cKDTree(motion.start).query(mesh[held])[1]]))
             return held, targets
 
         def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
             out = inext_fate(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
-            held = ctx.get("held", np.zeros(0, np.int64))
+            held = fs.get("hand_now", np.zeros(0, np.int64))
             r_in = np.concatenate(regions) if regions else np.zeros(0, np.int64)
             r_out = np.concatenate(out[0]) if out[0] else np.zeros(0, np.int64)
             v = np.asarray(verts, np.int64)[:checked]
@@ -876,15 +853,20 @@ def main() -> None:
                     "cloud_drop": np.isin(held, np.asarray(cloud_drop, np.int64)) & ~np.isin(held, np.r_[r_in, v])}
             free = ~np.any(list(fate.values()), axis=0) if len(held) else np.zeros(0, bool)
             if len(held):
-                fs.setdefault("fate", []).append((fs["frame"].index, ctx.get("hands", 0), int(len(held)))
+                fs.setdefault("fate", []).append((fs["frame"].index, fs.get("hands_now", 0), int(len(held)))
                                                  + tuple(int(m.sum()) for m in fate.values()) + (int(free.sum()),))
             return out
 
-        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
-            ctx["held"] = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
-            return step_fate(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+        hfm.hand_grasp, hfm._inextensible = hand_grasp, _inextensible
 
-        hfm.hand_grasp, hfm._inextensible, hfm.hfm_step = hand_grasp, _inextensible, hfm_step
+    if a.hand_fate or a.variant == "cloud_vote":  # which vertices the hand holds in the fit under way
+        step_hand = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            fs["hand_now"] = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
+            return step_hand(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+
+        hfm.hfm_step = hfm_step
 
     log = logger(a.log)
     st = segment_start(a.key, a.method, a.start)
@@ -1045,8 +1027,6 @@ def main() -> None:
             "control dropped by the stretch check, in cloud_drop, free), every fit: " + str(fs.get("fate", [])))
     if a.variant == "cloud_vote":
         log(f"RESULT cloud_vote (frame, [u of the match or hand controls dropped]): {fs['drops']}")
-    if a.variant == "hand_stray":
-        log(f"RESULT hand_stray (frame, stray points, clusters before): {fs['drops']}")
     if a.variant == "hand_rows":
         log(f"RESULT hand_rows (frame, held, held after the fill): {fs['drops']}")
     if a.variant in ("hand_knn", "hand_rigid"):

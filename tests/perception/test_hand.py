@@ -10,7 +10,7 @@ import pytest
 
 from tiebot.config import HandConfig
 from tiebot.io.recording import Calibration, Frame
-from tiebot.perception.hand import frame_hand, hand_motion
+from tiebot.perception.hand import HandMotion, frame_hand, hand_motion
 from tiebot.render.camera import PinholeCamera, look_at
 
 W, H, F = 640, 480, 525.0
@@ -91,8 +91,6 @@ def test_a_lone_point_far_from_the_hand_is_not_a_second_hand():
     """Single linkage parts two hands 20 cm apart, but a lone point 6 cm below one hand (as
     knot-2 frames 23-26 had: a stray pixel between the gripper and the table) joins the hand
     nearest it, unless one point is allowed to be a hand."""
-    from tiebot.perception.hand import HandMotion
-
     g = np.stack(np.meshgrid(np.linspace(0, 0.03, 4), np.linspace(0, 0.03, 4)), -1).reshape(-1, 2)
     a = np.c_[g, np.full(len(g), 0.12)]
     b = a + [0.2, 0.0, 0.0]
