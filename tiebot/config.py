@@ -391,6 +391,8 @@ class HFMConfig(_Strict):
         0.05, ge=0, description="two controls whose targets lie farther apart than (1 + max_strain) x their rest distance "
         "+ strain_tol would stretch the cloth: the control in the most such pairs is dropped until none is (None: off)")
     strain_tol: float = Field(0.01, ge=0, description="m allowed beyond max_strain between two controls' targets (the matches' noise)")
+    cloud_vote: bool = Field(True, description="with max_strain, the cloud controls (at their nearest vertices) take part in the stretch check "
+                             "as voters against the matches (not the hand's): a match in more conflicts than any other control is dropped, a cloud control never")
     hand: HandConfig = Field(default_factory=HandConfig, description="the hand term: cloth the hand holds out of view moves with it")
 
 

@@ -95,13 +95,15 @@ Variants:
     ``--hand-fate`` (any variant) logs, for every fit, the hands, the held vertices and what
         became of them (key region, a dropped key region, control, dropped by the stretch check,
         in ``cloud_drop``, free): it found the two-cluster shear at knot-2 frame 26.
-    cloud_vote: a match control that ``--votes`` (2) or more cloud controls, at their nearest
-        vertices, cannot reach without stretching the cloth is dropped before the stretch check
-        (the hand's controls exempt unless ``--vote-hand``). ``--cloud-log`` (any variant) logs
-        which material each cloud control pulls against the truth's at its point and which kept
-        controls blocked its nearest vertex. Measured 2026-12-20 (Ours, one draw, m): knot-1
-        0.0076 -> 0.0043, knot-2 chained 0.0183 (pipeline 0.0212), flip-0 0.0080 (=),
-        ring_lift-0 0.0140 -> 0.0197; --vote-hand knot-2 0.0359. Not adopted yet (docs/real2sim.md).
+    (cloud_vote and cloud_greedy, measured 2026-12-20 and removed: the cloud controls, at their
+        nearest vertices, vote against the matches that cannot reach them; cloud_vote dropped a
+        match two of them outvote before the stretch check, cloud_greedy let them take part in
+        it (a cloud control goes first on a tie and is retargeted, never dropped). Ours, knot
+        chained knot-1 -> 5, seeds 0-2, m: pipeline 0.0375 / 0.0416 / 0.0393, cloud_vote
+        0.0402 / 0.0372 / 0.0328, cloud_greedy 0.0289 / 0.0414 / 0.0328. Adopted as
+        ``hfm.cloud_vote`` (cloud_greedy). ``--cloud-log`` (any variant) logs which material each
+        cloud control pulls against the truth's at its point and which kept controls blocked
+        its nearest vertex: it found the knot's wide blade sliding at knot-1 frame 10.)
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -228,15 +230,6 @@ def segment_start(key: str, method: str, start: Path | None = None) -> dict:
             "detector": Path("models/keypoints/initial.pt") if spec.index == 0 else prev_dir / "detector.pt"}
 
 
-def stretch_excess(rest_a, targets_a, rest_b, targets_b, params) -> np.ndarray:
-    """(A, B) m by which each pair of controls' targets lie farther apart than the cloth between
-    them can reach (``hfm.inextensible_controls``' rule: ``(1 + max_strain)`` times the rest
-    distance plus ``strain_tol``); > 0: in conflict."""
-    g = np.linalg.norm(np.asarray(rest_a)[:, None] - np.asarray(rest_b)[None], axis=-1)
-    d = np.linalg.norm(np.asarray(targets_a)[:, None] - np.asarray(targets_b)[None], axis=-1)
-    return d - (1 + params.max_strain) * g - params.strain_tol
-
-
 def stored_errors(case: str, frames):
     """Table 2's per-frame errors (m) of every method on ``frames`` of ``case`` (frame x method)."""
     import pandas as pd
@@ -274,8 +267,6 @@ def main() -> None:
     ap.add_argument("--agree", type=float, default=0.01, help="kp_agree: m between a detection and where the matches take its key vertex")
     ap.add_argument("--hand-first", action="store_true", help="with any variant: no key region or match control takes a vertex the hand holds")
     ap.add_argument("--cloud-log", action="store_true", help="with any variant: log the material each cloud control pulls against the truth's at its point")
-    ap.add_argument("--votes", type=int, default=2, help="cloud_vote: cloud controls a match or hand control must be unreachable from to be dropped")
-    ap.add_argument("--vote-hand", action="store_true", help="cloud_vote: the hand's controls are voted on too")
     ap.add_argument("--hand-fate", action="store_true", help="with any variant: log what becomes of the held vertices in each fit (key region, control, dropped, free)")
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
@@ -739,31 +730,6 @@ def main() -> None:
             return out, mesh[out] + disp[src]
 
         hfm.hand_grasp = hand_grasp
-    elif a.variant == "cloud_vote":
-        inext_cv = hfm._inextensible
-
-        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
-            """A match or hand control that --votes or more cloud controls (at their nearest
-            vertices) cannot reach without stretching the cloth is dropped before the check."""
-            verts, targets = np.asarray(verts, np.int64), np.reshape(np.asarray(targets, np.float64), (-1, 3))
-            if params.max_strain is None or not 0 < checked < len(verts):
-                return inext_cv(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
-            exc = stretch_excess(tpl.vertices[verts[:checked]], targets[:checked], tpl.vertices[verts[checked:]], targets[checked:], params)
-            bad = (exc > 0).sum(axis=1) >= a.votes
-            if not a.vote_hand:  # the hand's controls are not voted on: a carried part has cloud near it that other cloth explains
-                bad &= ~np.isin(verts[:checked], fs.get("hand_now", np.zeros(0, np.int64)))
-            if not bad.any():
-                return inext_cv(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
-            fs["drops"].append((fs["frame"].index, [round(float(tpl.uv[v, 0]), 2) for v in verts[:checked][bad]]))
-            idx = np.r_[np.nonzero(~bad)[0], np.arange(checked, len(verts))]
-            out = inext_cv(tpl, previous, regions, centres, goals, verts[idx], targets[idx], checked - int(bad.sum()), params, cloud_drop)
-            keep = np.zeros(len(verts), bool)
-            keep[idx] = out[5]
-            v, t = verts.copy(), targets.copy()
-            v[idx], t[idx] = out[3], out[4]
-            return out[0], out[1], out[2], v, t, keep
-
-        hfm._inextensible = _inextensible
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
     if a.hand_first:  # with any variant: the hand's held vertices are neither key regions nor match controls
@@ -807,22 +773,21 @@ def main() -> None:
     if a.cloud_log:  # with any variant: which material each cloud control pulls, against the truth's at its point
         inext_cl = hfm._inextensible
 
-        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
-            out = inext_cl(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
+        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=(), voters=None):
+            out = inext_cl(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop, voters)
             f = fs["frame"]
             gt = transfer(fs["ttpl"].uv, fs["ttpl"].faces, fs["truth"].frames[f.index].mesh_gt[0], tpl.uv)
             v_in, v_out, keep = np.asarray(verts, np.int64), out[3], out[5]
             u = tpl.uv[:, 0]
             rows = []
-            keys = np.array([np.intersect1d(r, tpl.keypoints)[0] for r in regions], np.int64)
-            allv = np.r_[keys, v_in[:checked]]
-            allt = np.r_[np.reshape([g.position for g in goals], (-1, 3)), np.reshape(targets, (-1, 3))[:checked]]
-            ok = hfm.inextensible_controls(tpl.vertices[allv], allt, params.max_strain, params.strain_tol) if params.max_strain is not None else np.ones(len(allv), bool)
+            # the controls the check kept: key regions (by their key vertices) and matches or the hand's
+            kept_v = np.r_[np.array([np.intersect1d(r, tpl.keypoints)[0] for r in out[0]], np.int64), v_in[:checked][keep[:checked]]]
+            kept_t = np.r_[np.reshape([g.position for g in out[2]], (-1, 3)), np.reshape(targets, (-1, 3))[:checked][keep[:checked]]]
             for i in range(checked, len(v_in)):
                 t = np.reshape(targets, (-1, 3))[i]
                 true_u = float(u[np.argmin(np.linalg.norm(gt - t, axis=1))])
                 # what kept the nearest vertex from its point: the kept controls it could not reach (u, excess cm)
-                exc = stretch_excess(tpl.vertices[[v_in[i]]], t[None], tpl.vertices[allv[ok]], allt[ok], params)[0]
+                exc = hfm.stretch_excess(tpl.vertices[[v_in[i]]], t[None], tpl.vertices[kept_v], kept_t, params.max_strain, params.strain_tol)[0]
                 block = sorted(((round(float(u[allv[ok][j]]), 2), round(100 * float(exc[j]), 1)) for j in np.nonzero(exc > 0)[0]), key=lambda x: -x[1])[:3]
                 rows.append((round(true_u, 2), round(float(u[v_in[i]]), 2), round(float(u[v_out[i]]), 2) if keep[i] else None, block))
             fs.setdefault("cloud", []).append((f.index, rows))
@@ -841,8 +806,8 @@ def main() -> None:
                 fs["hands_now"] = len(np.unique(label[cKDTree(motion.start).query(mesh[held])[1]]))
             return held, targets
 
-        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=()):
-            out = inext_fate(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop)
+        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=(), voters=None):
+            out = inext_fate(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop, voters)
             held = fs.get("hand_now", np.zeros(0, np.int64))
             r_in = np.concatenate(regions) if regions else np.zeros(0, np.int64)
             r_out = np.concatenate(out[0]) if out[0] else np.zeros(0, np.int64)
@@ -859,7 +824,7 @@ def main() -> None:
 
         hfm.hand_grasp, hfm._inextensible = hand_grasp, _inextensible
 
-    if a.hand_fate or a.variant == "cloud_vote":  # which vertices the hand holds in the fit under way
+    if a.hand_fate:  # which vertices the hand holds in the fit under way
         step_hand = hfm.hfm_step
 
         def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
@@ -1025,8 +990,6 @@ def main() -> None:
     if a.hand_fate:
         log("RESULT hand fate (frame, hands, held, in a key region, in a dropped key region, match or hand control, "
             "control dropped by the stretch check, in cloud_drop, free), every fit: " + str(fs.get("fate", [])))
-    if a.variant == "cloud_vote":
-        log(f"RESULT cloud_vote (frame, [u of the match or hand controls dropped]): {fs['drops']}")
     if a.variant == "hand_rows":
         log(f"RESULT hand_rows (frame, held, held after the fill): {fs['drops']}")
     if a.variant in ("hand_knn", "hand_rigid"):

@@ -388,3 +388,61 @@ def test_a_cloud_control_pulls_cloth_that_can_reach_its_point(world):
     # Nothing within max_displacement can reach it: dropped.
     *_, keep = _inextensible(tpl, rest, [], [], [], [m, nearest], [rest[m], point], 1, params.model_copy(update={"max_displacement": 0.08}))
     np.testing.assert_array_equal(keep, [True, False])
+
+
+def test_a_match_that_two_cloud_controls_cannot_reach_is_dropped(world):
+    """A match holds the middle of the tie where it was; two cloud points the mesh does not
+    explain lie 10 cm to the side of the cloth 5 cm either way along it, so the cloth is there
+    now and the match is the misplaced one. Neither cloud control can reach its point from the
+    held vertex: in the stretch check the match is in two conflicts, each cloud control in one,
+    so the match goes and both take their nearest vertices. With one cloud point (one conflict
+    each: the cloud control goes first), a match on cloth the hand holds (no ``voters``) or
+    ``cloud_vote`` off, the match stays and the cloud controls take vertices farther along."""
+    from tiebot.real2sim.hfm import _inextensible
+
+    _, tpl, _, rest = world
+    m = int(tpl.midline[len(tpl.midline) // 2])
+    points = rest[m] + np.array([[0.05, 0.10, 0.0], [-0.05, 0.10, 0.0]])
+    nearest = [int(np.argmin(np.linalg.norm(rest - p, axis=1))) for p in points]
+    verts, targets = [m, *nearest], np.r_[rest[m][None], points]
+    params = HFMParams()
+    assert params.cloud_vote
+    *_, v, _, keep = _inextensible(tpl, rest, [], [], [], verts, targets, 1, params, voters=[True])
+    np.testing.assert_array_equal(keep, [False, True, True])
+    np.testing.assert_array_equal(v[1:], nearest)
+    for voters, prm, n in (([True], params, 2), ([False], params, 3), ([True], params.model_copy(update={"cloud_vote": False}), 3)):
+        *_, v, _, keep = _inextensible(tpl, rest, [], [], [], verts[:n], targets[:n], 1, prm, voters=voters)
+        assert keep.all() and v[0] == m and not np.isin(v[1:], nearest).any()
+
+
+def test_a_soft_control_goes_first_on_a_tie_and_pairs_can_be_left_out():
+    """Two controls whose targets stretch the cloth between them: one conflict each, and the
+    first goes (ties: the summed excess, then the order); marked ``soft``, the second goes
+    instead; a pair left out of ``pairs`` is no conflict."""
+    rest = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    apart = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    np.testing.assert_array_equal(inextensible_controls(rest, apart, 0.05, 0.01), [False, True])
+    np.testing.assert_array_equal(inextensible_controls(rest, apart, 0.05, 0.01, soft=[False, True]), [True, False])
+    assert inextensible_controls(rest, apart, 0.05, 0.01, pairs=np.zeros((2, 2), bool)).all()
+
+
+def test_hfm_step_lets_the_cloud_outvote_a_match_but_not_the_hand(world):
+    """The same through :func:`hfm_step`: the tie lies still and seen, one match holds its
+    middle, and a patch of cloud 10 cm beside the middle is unexplained. Its cloud controls
+    (each at another edge vertex) outvote the match; where the hand holds the matched vertex,
+    or with ``cloud_vote`` off, the match stays."""
+    _, tpl, sim, rest = world
+    m = int(tpl.midline[len(tpl.midline) // 2])
+    rng = np.random.default_rng(0)
+    patch = rest[m] + [0.0, 0.10, 0.0] + rng.uniform(-1, 1, (60, 3)) * [0.05, 0.01, 0]  # 10 cm along the tie
+    cloud = np.r_[cloud_of(tpl, rest), patch]
+    matches = np.c_[np.zeros((1, 4)), rest[[m]], rest[[m]]]
+    sw = replace(METHODS["no_kp"], use_cloud=True, use_hand=True)
+    params = HFMParams(settle_steps=5)
+    samples = surface_samples(tpl, 4000)
+    _, n_matches, _, cv = hfm_step(sim, tpl, rest, matches, None, sw, params, cloud, samples)
+    assert n_matches == 0 and len(cv) > 0
+    _, n_matches, _, _ = hfm_step(sim, tpl, rest, matches, None, sw, params, cloud, samples, hand=(np.array([m]), rest[[m]]))
+    assert n_matches == 1
+    _, n_matches, _, _ = hfm_step(sim, tpl, rest, matches, None, sw, params.model_copy(update={"cloud_vote": False}), cloud, samples)
+    assert n_matches == 1

@@ -39,7 +39,10 @@ For frame t, from the estimate Y_{t-1}:
   until none is (:func:`inextensible_controls`). Key regions, matches and the hand's controls
   are checked so; each cloud control then pulls the vertex nearest its point that can reach it
   without stretching the cloth, not simply the nearest (:func:`_inextensible`). Measured: the knot's narrow half was 8-53 %
-  longer than the tie from frame 21 on, and its error came from there (docs/real2sim.md);
+  longer than the tie from frame 21 on, and its error came from there (docs/real2sim.md). With
+  ``cloud_vote`` the cloud controls, at their nearest vertices, take part in that check against
+  the matches (not the hand): without a say, five of them lost to one misplaced match and the
+  knot's wide blade slid 3 cm for good (docs/real2sim.md);
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
@@ -71,7 +74,6 @@ from tiebot.cloth.topology import count_self_intersections, self_intersections
 from tiebot.config import HFMConfig as HFMParams
 from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hand_hold import hand_grasp, seen_vertices
-
 
 
 @dataclass(frozen=True)
@@ -202,46 +204,72 @@ def cloud_controls(mesh: np.ndarray, cloud: np.ndarray, faces: np.ndarray, sampl
     return verts, targets[first]
 
 
-def inextensible_controls(rest: np.ndarray, targets: np.ndarray, max_strain: float, tol: float) -> np.ndarray:
+def stretch_excess(rest_a: np.ndarray, targets_a: np.ndarray, rest_b: np.ndarray, targets_b: np.ndarray,
+                   max_strain: float, tol: float) -> np.ndarray:
+    """(A, B) m by which each pair of controls' targets lie farther apart than the cloth between
+    them can reach: ``|t_a - t_b| - (1 + max_strain) |r_a - r_b| - tol``; > 0: in conflict.
+
+    Args:
+        rest_a, rest_b: the controls' vertices in the flat template (A, 3) and (B, 3), m: on a
+            flat, convex template the straight distance between two is their geodesic rest
+            distance.
+        targets_a, targets_b: where they are to go (A, 3) and (B, 3), m.
+        max_strain: allowed relative stretch between two targets.
+        tol: m allowed beyond it (the targets' noise).
+    """
+    g = np.linalg.norm(np.asarray(rest_a, np.float64)[:, None] - np.asarray(rest_b, np.float64)[None], axis=-1)
+    d = np.linalg.norm(np.asarray(targets_a, np.float64)[:, None] - np.asarray(targets_b, np.float64)[None], axis=-1)
+    return d - (1 + max_strain) * g - tol
+
+
+def inextensible_controls(rest: np.ndarray, targets: np.ndarray, max_strain: float, tol: float,
+                          soft: np.ndarray | None = None, pairs: np.ndarray | None = None) -> np.ndarray:
     """(C,) which controls to keep so that no two targets stretch the cloth between them.
 
     Args:
-        rest: the controls' vertices in the flat template (C, 3), m: on a flat, convex
-            template the straight distance between two is their geodesic rest distance.
+        rest: the controls' vertices in the flat template (C, 3), m.
         targets: where the controls are to go (C, 3), m.
         max_strain: allowed relative stretch between two targets.
         tol: m allowed beyond it (the targets' noise).
+        soft: (C,) controls that go first among those in the most conflicts (None: none).
+        pairs: (C, C) symmetric, which pairs may conflict at all (None: every pair).
 
     Two controls conflict when their targets lie more than ``(1 + max_strain) * rest + tol``
-    apart: the cloth cannot reach, and the pinned vertices would stretch it. The control in the
-    most conflicts (ties: the larger summed excess) is dropped, and so on until none is left: a
-    misplaced control conflicts with the many right ones around it, each of those only with it.
-    (Greedy, as an outlier rejection on pairwise consistency: a maximum clique would be exact
-    but is exponential in the worst case.)
+    apart (:func:`stretch_excess`): the cloth cannot reach, and the pinned vertices would
+    stretch it. The control in the most conflicts (ties: a ``soft`` one, then the larger summed
+    excess) is dropped, and so on until none is left: a misplaced control conflicts with the
+    many right ones around it, each of those only with it. (Greedy, as an outlier rejection on
+    pairwise consistency: a maximum clique would be exact but is exponential in the worst case.)
     """
-    rest, targets = np.asarray(rest, np.float64), np.asarray(targets, np.float64)
-    g = np.linalg.norm(rest[:, None] - rest[None], axis=-1)
-    excess = np.clip(np.linalg.norm(targets[:, None] - targets[None], axis=-1) - (1 + max_strain) * g - tol, 0, None)
-    keep = np.ones(len(rest), bool)
+    excess = np.clip(stretch_excess(rest, targets, rest, targets, max_strain, tol), 0, None)
+    if pairs is not None:
+        excess = excess * np.asarray(pairs, bool)
+    soft = np.zeros(len(excess), bool) if soft is None else np.asarray(soft, bool)
+    keep = np.ones(len(excess), bool)
     while True:
         bad = (excess > 0) & keep[:, None] & keep[None]
         count = bad.sum(axis=1)
         if not count.any():
             return keep
         over = (excess * bad).sum(axis=1)
-        keep[np.argmax(count + over / (1.0 + over.sum()))] = False  # the summed excess only breaks ties
+        score = count + over / (1.0 + over.sum())  # the summed excess only breaks ties
+        first = soft & (count == count.max())
+        keep[np.argmax(np.where(first, score + 1.0, score) if first.any() else score)] = False
 
 
 def _inextensible(tpl: ClothTemplate, previous: np.ndarray, regions, centres, goals, verts, targets, checked: int,
-                  params: HFMParams, cloud_drop: np.ndarray = ()):
+                  params: HFMParams, cloud_drop: np.ndarray = (), voters: np.ndarray | None = None):
     """The controls of one fit made consistent with a cloth that cannot stretch.
 
-    Key regions (by their key vertices) and the first ``checked`` of ``verts`` / ``targets``
-    (matches and the hand) are filtered by :func:`inextensible_controls`. Each of the rest (the
-    cloud controls, in order) then pulls, onto its target, the vertex of ``previous`` (Y_{t-1})
-    nearest it among those whose rest distances to every control kept so far allow it, none
-    of them a control, in a key region or in ``cloud_drop``; with none within
-    ``max_displacement``, it is dropped.
+    Key regions (by their key vertices), the first ``checked`` of ``verts`` / ``targets``
+    (matches and the hand) and, with ``params.cloud_vote``, the rest (the cloud controls, at the
+    vertices they propose) are filtered by :func:`inextensible_controls`. A cloud control only
+    says that some cloth is at its point: it conflicts only with the controls ``voters`` (a mask
+    over the first ``checked``; None: all of them) allows, goes first on a tie, and is never
+    dropped by the check. Each cloud control, in order, then pulls, onto its target, the vertex
+    of ``previous`` (Y_{t-1}) nearest it among those whose rest distances to every control kept
+    so far allow it, none of them a control, in a key region or in ``cloud_drop``; with none
+    within ``max_displacement``, it is dropped.
 
     Returns:
         ``(regions, centres, goals, verts, targets, keep)``: ``keep`` masks the input ``verts``
@@ -252,27 +280,35 @@ def _inextensible(tpl: ClothTemplate, previous: np.ndarray, regions, centres, go
     keep = np.ones(len(verts), bool)
     if params.max_strain is None:
         return regions, centres, goals, verts, targets, keep
+    strain = (params.max_strain, params.strain_tol)
+    rest = tpl.vertices
     keys = np.array([np.intersect1d(r, tpl.keypoints)[0] for r in regions], np.int64)
-    allv = np.r_[keys, verts[:checked]]
-    allt = np.r_[np.reshape([g.position for g in goals], (-1, 3)), targets[:checked]]
-    ok = inextensible_controls(tpl.vertices[allv], allt, params.max_strain, params.strain_tol)
-    keep[:checked] = ok[len(keys):]
-    # reach[v, k]: how far control k's target may lie from where vertex v goes; a column per control kept.
-    reach = (1 + params.max_strain) * np.linalg.norm(tpl.vertices[:, None] - tpl.vertices[allv[ok]][None], axis=-1) + params.strain_tol
-    fixed = allt[ok]
+    nk, end = len(keys), len(keys) + (len(verts) if params.cloud_vote else checked)
+    allv = np.r_[keys, verts][:end]
+    allt = np.r_[np.reshape([g.position for g in goals], (-1, 3)), targets][:end]
+    soft = np.zeros(end, bool)
+    soft[nk + checked:] = True
+    voter = np.zeros(end, bool)
+    voter[nk:nk + checked] = True if voters is None else np.asarray(voters, bool)
+    # cloud controls conflict with the voters alone: not with key regions, the hand, cloth it holds or each other
+    pairs = (~soft[:, None] & ~soft[None]) | (soft[:, None] & voter[None]) | (voter[:, None] & soft[None])
+    ok = inextensible_controls(rest[allv], allt, *strain, soft=soft, pairs=pairs)
+    keep[:checked] = ok[nk:nk + checked]
+    hard = ok & ~soft
+    kept_v, kept_t = allv[hard], allt[hard]
     taken = np.zeros(len(previous), bool)
-    taken[np.r_[allv[ok], np.concatenate(regions) if regions else np.zeros(0, np.int64), np.asarray(cloud_drop, np.int64)]] = True
+    taken[np.r_[kept_v, np.concatenate(regions) if regions else np.zeros(0, np.int64), np.asarray(cloud_drop, np.int64)]] = True
     for i in range(checked, len(verts)):
-        free = ~taken & (np.linalg.norm(targets[i] - fixed, axis=-1)[None] <= reach).all(axis=1)
-        cand = np.nonzero(free)[0]
+        # the vertices this cloud control could pull: each one's rest distance to every kept control reaches that one's target
+        reach = stretch_excess(rest, np.broadcast_to(targets[i], rest.shape), rest[kept_v], kept_t, *strain) <= 0
+        cand = np.nonzero(~taken & reach.all(axis=1))[0]
         w = int(cand[np.argmin(np.linalg.norm(previous[cand] - targets[i], axis=1))]) if len(cand) else -1
         if w < 0 or np.linalg.norm(previous[w] - targets[i]) >= params.max_displacement:  # as cloud_controls' own choice
             keep[i] = False
             continue
         verts[i], taken[w] = w, True
-        reach = np.c_[reach, (1 + params.max_strain) * np.linalg.norm(tpl.vertices - tpl.vertices[w], axis=-1) + params.strain_tol]
-        fixed = np.r_[fixed, targets[i][None]]
-    used = ok[:len(keys)]
+        kept_v, kept_t = np.r_[kept_v, w], np.r_[kept_t, targets[i][None]]
+    used = ok[:nk]
     return ([x for x, y in zip(regions, used) if y], [x for x, y in zip(centres, used) if y],
             [x for x, y in zip(goals, used) if y], verts, targets, keep)
 
@@ -352,8 +388,13 @@ def hfm_step(sim: ClothSim, tpl: ClothTemplate, previous: np.ndarray, matches: n
     # control only says that some cloth is at its point: dropped when it stretches the cloth, it left the
     # fold's lifted half behind (fold-0, stored start: 0.067 -> 0.128 m); it takes instead the nearest vertex
     # that can reach the point (0.027 m), often one farther along the tie, as the cloth that slid there.
+    # A match can lose to the cloud controls in the check (cloud_vote); the hand's controls, and matches on cloth
+    # the hand holds, never do: a carried part has cloud near it that other cloth explains (voted on too, knot-2
+    # 0.0183 -> 0.0359 m in the prototype).
+    held_now = np.asarray(hand[0], np.int64) if switches.use_hand and hand is not None else np.zeros(0, np.int64)
+    voters = ~np.isin(verts[:checked], held_now)
     regions, centres, goals, verts, targets, keep = _inextensible(tpl, previous, regions, centres, goals, verts, targets,
-                                                                  checked, params, cloud_drop)
+                                                                  checked, params, cloud_drop, voters)
     n_matches = int(keep[:n_all].sum())
     cv = verts[n_all:][keep[n_all:]]
     verts, targets = verts[keep], targets[keep]
