@@ -788,7 +788,7 @@ def main() -> None:
                 true_u = float(u[np.argmin(np.linalg.norm(gt - t, axis=1))])
                 # what kept the nearest vertex from its point: the kept controls it could not reach (u, excess cm)
                 exc = hfm.stretch_excess(tpl.vertices[[v_in[i]]], t[None], tpl.vertices[kept_v], kept_t, params.max_strain, params.strain_tol)[0]
-                block = sorted(((round(float(u[allv[ok][j]]), 2), round(100 * float(exc[j]), 1)) for j in np.nonzero(exc > 0)[0]), key=lambda x: -x[1])[:3]
+                block = sorted(((round(float(u[kept_v[j]]), 2), round(100 * float(exc[j]), 1)) for j in np.nonzero(exc > 0)[0]), key=lambda x: -x[1])[:3]
                 rows.append((round(true_u, 2), round(float(u[v_in[i]]), 2), round(float(u[v_out[i]]), 2) if keep[i] else None, block))
             fs.setdefault("cloud", []).append((f.index, rows))
             return out
