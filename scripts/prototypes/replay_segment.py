@@ -195,6 +195,7 @@ import argparse
 import json
 import shutil
 from pathlib import Path
+from unittest.mock import patch
 
 import numpy as np
 
@@ -488,11 +489,8 @@ def main() -> None:
 
         def _guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud=None, samples=None, hand=None):
             redos.clear()
-            hfm.hfm_step = redo
-            try:
+            with patch.object(hfm, "hfm_step", redo):
                 out = guard(sim, tpl, prev, matches, kp, switches, params, first, base, cloud, samples, hand)
-            finally:
-                hfm.hfm_step = step
             if redos:
                 fs["drops"].append((fs["frame"].index, base, rate(first), list(redos), out[2]))
             return out
@@ -756,11 +754,8 @@ def main() -> None:
                 far = np.linalg.norm(tpl.vertices - tpl.vertices[near[key]], axis=1) > a.retarget_radius
                 return np.c_[out, np.where(far, 1.0, -1.0)]  # one more "control" that only near vertices reach
 
-            hfm.stretch_excess = stretch_excess
-            try:
+            with patch.object(hfm, "stretch_excess", stretch_excess):
                 return inext_rn(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop, voters)
-            finally:
-                hfm.stretch_excess = excess_rn
 
         hfm._inextensible = _inextensible
     elif a.variant:
@@ -779,11 +774,8 @@ def main() -> None:
             def match_controls(mesh, m, prm, exclude=()):
                 return match_hf(mesh, m, prm, exclude=np.r_[np.asarray(exclude, np.int64), held])
 
-            hfm.match_controls = match_controls
-            try:
+            with patch.object(hfm, "match_controls", match_controls):
                 return step_hf(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
-            finally:
-                hfm.match_controls = match_hf
 
         hfm.hfm_step = hfm_step
     if a.guard_pairs:  # with any variant: what the first fit's new intersecting triangles are
