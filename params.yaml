@@ -210,6 +210,7 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
     max_strain: 0.05      # two controls' targets farther apart than 1.05 x their rest distance + strain_tol stretch the tie: the one in most such pairs is dropped, a cloud control takes a vertex that can reach (knot chained 0.050 -> 0.029 m; docs/real2sim.md)
     strain_tol: 0.01      # m
     cloud_vote: true      # the cloud controls take part in the stretch check against the matches (the knot's wide blade: knot-1 0.0076 -> 0.0043 m; docs/real2sim.md)
+    retarget_radius: 0.4  # m (rest): a blocked cloud control keeps to the cloth near its nearest vertex (ring_lift's crossing; docs/real2sim.md)
     hand:                 # the hand term: cloth the hand holds out of view moves with the hand's points (tiebot/perception/hand.py)
       min_height: 0.015   # m above the table (z = 0): a non-cloth point higher than this, lower than max_height and within reach of the cloth is the hand
       max_height: 0.6

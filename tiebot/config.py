@@ -393,6 +393,9 @@ class HFMConfig(_Strict):
     strain_tol: float = Field(0.01, ge=0, description="m allowed beyond max_strain between two controls' targets (the matches' noise)")
     cloud_vote: bool = Field(True, description="with max_strain, the cloud controls (at their nearest vertices) take part in the stretch check "
                              "as voters against the matches (not the hand's): a match in more conflicts than any other control is dropped, a cloud control never")
+    retarget_radius: float | None = Field(
+        0.4, gt=0, description="m of rest (material) distance: a cloud control the stretch check blocks takes a vertex within this of its "
+        "nearest vertex, the cloth that slid there, never another strand of a crossing lying under its point (None: any vertex)")
     hand: HandConfig = Field(default_factory=HandConfig, description="the hand term: cloth the hand holds out of view moves with it")
 
 

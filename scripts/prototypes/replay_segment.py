@@ -104,14 +104,14 @@ Variants:
         ``hfm.cloud_vote`` (cloud_greedy). ``--cloud-log`` (any variant) logs which material each
         cloud control pulls against the truth's at its point and which kept controls blocked
         its nearest vertex: it found the knot's wide blade sliding at knot-1 frame 10.)
-    retarget_near: a cloud control the stretch check blocks is retargeted only to vertices within
-        ``--retarget-radius`` (rest, m) of its nearest vertex: the cloth that slid there, not
-        another strand of a crossing (ring_lift-0 frame 4 jumped from u 0.46 to u 0.87). Measured
-        2026-12-20 (Ours, stored starts of 2f86ec1, one draw, m, Gauss %): pipeline ring_lift-0
-        0.0144 (29), fold-0 0.0217; radius 0.2: 0.0140 (100), 0.0598 (the fold needs far
-        retargets); radius 0.4: 0.0140 (100), 0.0219, flip-0 0.0080 (=), knot chained
-        knot-1 -> 5 0.0319 (whole knot 0.0286, Gauss 67 %; the pipeline 0.0292, 0.0262, 61 %:
-        knot-4 0.0551 against 0.0476 from a knot-3 end 1 mm apart). Not adopted: one draw.
+    (retarget_near, measured 2026-12-20 and removed: a cloud control the stretch check blocks is
+        retargeted only to vertices within ``--retarget-radius`` (rest, m) of its nearest vertex,
+        not another strand of a crossing (ring_lift-0 frame 4 jumped from u 0.46 to u 0.87).
+        Ours, seeds 0-2 (0 the stored start of 2f86ec1), m (Gauss %): pipeline -> radius 0.4:
+        ring_lift-0 0.0144 (29) / 0.0111 (100) / 0.0196 (86) -> 0.0140 (100) / 0.0101 (100) /
+        0.0188 (43); fold-0 0.0217 / 0.0757 / 0.0659 -> 0.0219 / 0.0385 / 0.0617; flip-0 equal;
+        knot chained knot-1 -> 5 0.0289 / 0.0414 / 0.0328 -> 0.0319 / 0.0408 / 0.0320. Radius 0.2
+        broke the fold (0.0598). Adopted as ``hfm.retarget_radius`` 0.4.)
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -257,7 +257,6 @@ def main() -> None:
     ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json)")
     ap.add_argument("--noise", type=float, default=1e-4)
     ap.add_argument("--perturb", action="store_true", help="perturb the start as variant perturb does, with any variant")
-    ap.add_argument("--retarget-radius", type=float, default=0.2, help="retarget_near: m of rest distance from the nearest vertex")
     ap.add_argument("--tip-u", type=float, default=0.955, help="oracle_tip1: vertices with u at least this are the tip")
     ap.add_argument("--noise-seed", type=int, default=1)
     ap.add_argument("--margin", type=float, default=0.01)
@@ -737,27 +736,6 @@ def main() -> None:
             return out, mesh[out] + disp[src]
 
         hfm.hand_grasp = hand_grasp
-    elif a.variant == "retarget_near":
-        inext_rn, excess_rn = hfm._inextensible, hfm.stretch_excess
-
-        def _inextensible(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop=(), voters=None):
-            """A blocked cloud control is retargeted only to vertices within --retarget-radius (rest,
-            m) of its nearest vertex: the cloth that slid there, never another strand of a crossing."""
-            tg = np.reshape(np.asarray(targets, np.float64), (-1, 3))
-            near = {tuple(tg[i]): int(verts[i]) for i in range(checked, len(verts))}
-
-            def stretch_excess(ra, ta, rb, tb, max_strain, tol):
-                out = excess_rn(ra, ta, rb, tb, max_strain, tol)
-                key = tuple(np.asarray(ta)[0]) if len(ta) else None
-                if len(ra) != len(tpl.vertices) or key not in near:
-                    return out
-                far = np.linalg.norm(tpl.vertices - tpl.vertices[near[key]], axis=1) > a.retarget_radius
-                return np.c_[out, np.where(far, 1.0, -1.0)]  # one more "control" that only near vertices reach
-
-            with patch.object(hfm, "stretch_excess", stretch_excess):
-                return inext_rn(tpl, previous, regions, centres, goals, verts, targets, checked, params, cloud_drop, voters)
-
-        hfm._inextensible = _inextensible
     elif a.variant:
         raise SystemExit(f"unknown variant {a.variant!r}")
     if a.hand_first:  # with any variant: the hand's held vertices are neither key regions nor match controls

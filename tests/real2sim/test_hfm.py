@@ -390,6 +390,33 @@ def test_a_cloud_control_pulls_cloth_that_can_reach_its_point(world):
     np.testing.assert_array_equal(keep, [True, False])
 
 
+def test_a_blocked_cloud_control_keeps_to_its_own_strand(world):
+    """As above, but the tie's far end lies 1 cm under the cloud point (a crossing: the other
+    strand, which can reach the point from the held vertex). Without ``retarget_radius`` the
+    blocked cloud control jumps to the far end's vertex under the point; with it, it keeps to
+    cloth within that rest distance of its nearest vertex, and takes the same vertex as with
+    no far end there."""
+    from tiebot.real2sim.hfm import _inextensible
+
+    _, tpl, _, rest = world
+    m = int(tpl.midline[len(tpl.midline) // 2])
+    point = rest[m] + [0.05, 0.10, 0.0]
+    nearest = int(np.argmin(np.linalg.norm(rest - point, axis=1)))
+    params = HFMParams()
+    assert params.retarget_radius is not None
+    args = ([m, nearest], [rest[m], point], 1)
+    own = _inextensible(tpl, rest, [], [], [], *args, params)[3][1]
+    far = np.nonzero(np.linalg.norm(tpl.vertices - tpl.vertices[nearest], axis=1) > params.retarget_radius)[0]
+    assert len(far)
+    crossed = rest.copy()
+    crossed[far] = point + [0.0, 0.0, -0.01] + 0.01 * (rest[far] - rest[far].mean(axis=0))
+    *_, verts, _, keep = _inextensible(tpl, crossed, [], [], [], *args, params.model_copy(update={"retarget_radius": None}))
+    assert keep.all() and verts[1] in far
+    *_, verts, _, keep = _inextensible(tpl, crossed, [], [], [], *args, params)
+    assert keep.all() and verts[1] == own
+    assert np.linalg.norm(tpl.vertices[own] - tpl.vertices[nearest]) <= params.retarget_radius
+
+
 def test_a_match_that_two_cloud_controls_cannot_reach_is_dropped(world):
     """A match holds the middle of the tie where it was; two cloud points the mesh does not
     explain lie 10 cm to the side of the cloth 5 cm either way along it, so the cloth is there

@@ -42,7 +42,9 @@ For frame t, from the estimate Y_{t-1}:
   longer than the tie from frame 21 on, and its error came from there (docs/real2sim.md). With
   ``cloud_vote`` the cloud controls, at their nearest vertices, take part in that check against
   the matches (not the hand): without a say, five of them lost to one misplaced match and the
-  knot's wide blade slid 3 cm for good (docs/real2sim.md);
+  knot's wide blade slid 3 cm for good (docs/real2sim.md). A blocked cloud control keeps to
+  material within ``retarget_radius`` of its nearest vertex: where two strands cross, the
+  nearest vertex that could reach was often the other strand, under the point (ring_lift);
 * the simulator moves every pinned region to its target together, settles while they are
   held, and lets go: Y_t. Non-penetration keeps the free cloth intersection-free, but pinned
   regions are moved kinematically: a misdetected keypoint can pull its region through a layer.
@@ -268,8 +270,9 @@ def _inextensible(tpl: ClothTemplate, previous: np.ndarray, regions, centres, go
     over the first ``checked``; None: all of them) allows, goes first on a tie, and is never
     dropped by the check. Each cloud control, in order, then pulls, onto its target, the vertex
     of ``previous`` (Y_{t-1}) nearest it among those whose rest distances to every control kept
-    so far allow it, none of them a control, in a key region or in ``cloud_drop``; with none
-    within ``max_displacement``, it is dropped.
+    so far allow it, none of them a control, in a key region or in ``cloud_drop`` and (with
+    ``params.retarget_radius``) none farther than that in the rest shape from the vertex it
+    proposed; with none within ``max_displacement``, it is dropped.
 
     Returns:
         ``(regions, centres, goals, verts, targets, keep)``: ``keep`` masks the input ``verts``
@@ -300,8 +303,10 @@ def _inextensible(tpl: ClothTemplate, previous: np.ndarray, regions, centres, go
     taken[np.r_[kept_v, np.concatenate(regions) if regions else np.zeros(0, np.int64), np.asarray(cloud_drop, np.int64)]] = True
     for i in range(checked, len(verts)):
         # the vertices this cloud control could pull: each one's rest distance to every kept control reaches that one's target
-        reach = stretch_excess(rest, np.broadcast_to(targets[i], rest.shape), rest[kept_v], kept_t, *strain) <= 0
-        cand = np.nonzero(~taken & reach.all(axis=1))[0]
+        reach = (stretch_excess(rest, np.broadcast_to(targets[i], rest.shape), rest[kept_v], kept_t, *strain) <= 0).all(axis=1)
+        if params.retarget_radius is not None:  # and near its nearest vertex in the material: not another layer under the point
+            reach &= np.linalg.norm(rest - rest[verts[i]], axis=1) <= params.retarget_radius
+        cand = np.nonzero(~taken & reach)[0]
         w = int(cand[np.argmin(np.linalg.norm(previous[cand] - targets[i], axis=1))]) if len(cand) else -1
         if w < 0 or np.linalg.norm(previous[w] - targets[i]) >= params.max_displacement:  # as cloud_controls' own choice
             keep[i] = False
