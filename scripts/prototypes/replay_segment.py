@@ -112,6 +112,11 @@ Variants:
         0.0188 (43); fold-0 0.0217 / 0.0757 / 0.0659 -> 0.0219 / 0.0385 / 0.0617; flip-0 equal;
         knot chained knot-1 -> 5 0.0289 / 0.0414 / 0.0328 -> 0.0319 / 0.0408 / 0.0320. Radius 0.2
         broke the fold (0.0598). Adopted as ``hfm.retarget_radius`` 0.4.)
+    oracle_hand: every hand point the flow kept moves by the true step of its nearest demo hand
+        (``metadata.hands``), and the hands are labelled by that hand: an upper bound for a
+        better hand tracker on the same points. Measured 2026-12-21 (Ours, knot-4, stored start
+        of 2f86ec1, m): 0.0476 -> 0.0456 (last frame 0.0688 -> 0.0548, Gauss 22 -> 43 %); the
+        tip follows to frame 66 and is lost at 67, where the pulling hand has 2 points left.
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -454,7 +459,7 @@ def main() -> None:
         hfm.cloud_controls = cloud_controls
     elif a.variant == "perturb":
         pass  # below, on the start mesh
-    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow"):
+    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand"):
         pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
         guard = hfm._guard
@@ -900,6 +905,38 @@ def main() -> None:
 
         frames = [oracle(f) for f in frames]
 
+    if a.variant == "oracle_hand":  # every hand point moves by its nearest true hand's step; one label per true hand
+        from dataclasses import dataclass
+        from dataclasses import replace as _replace_hand
+
+        from scipy.spatial import cKDTree
+
+        from tiebot.perception.hand import HandMotion
+
+        @dataclass
+        class OracleHand(HandMotion):
+            label: np.ndarray | None = None
+
+            def hands(self, gap, min_points=1):
+                return self.label
+
+        true_hands = json.loads(truth.metadata["tiebot"]["hands"])
+
+        def oracle_hand(f):
+            h0 = np.asarray(true_hands[f.index - 1], np.float64).reshape(-1, 3)
+            h1 = np.asarray(true_hands[f.index], np.float64).reshape(-1, 3)
+            m = f.hand
+            if m is None or not m.seen or len(h0) == 0:
+                return f
+            # a hand gone from the metadata at t (let go): its points keep the flow's motion
+            lab = cKDTree(h0).query(m.start)[1]
+            end = m.start + (h1 - h0)[lab] if len(h1) == len(h0) else m.end
+            fs.setdefault("drops", []).append((f.index, len(h0), np.bincount(lab, minlength=len(h0)).tolist(),
+                                               round(float(np.linalg.norm(end - m.end, axis=1).mean()), 3)))
+            return _replace_hand(f, hand=OracleHand(m.start, end, m.cloth, m.camera, m.depth, label=lab))
+
+        frames = [oracle_hand(f) for f in frames]
+
     atlas = None
     if a.variant == "model_flow":
         import sys
@@ -1001,6 +1038,8 @@ def main() -> None:
         log(f"RESULT strain (frame, p99 edge strain, [(strain, vertex kinds, u)] of the 5 most stretched edges, every hfm_step call): {fs['drops']}")
     if a.variant == "model_flow":
         log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
+    if a.variant == "oracle_hand":
+        log(f"RESULT oracle_hand (frame, true hands, hand points per true hand, mean correction of the flow m): {fs.get('drops', [])}")
     if a.variant == "oracle_matches":
         log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")
     if a.variant in ("kp_through", "kp_through_all"):
