@@ -459,6 +459,31 @@ def main() -> None:
         hfm.cloud_controls = cloud_controls
     elif a.variant == "perturb":
         pass  # below, on the start mesh
+    elif a.variant == "regions_back":
+        step_rb, inext_rb = hfm.hfm_step, hfm._inextensible
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            """A key region the stretch check drops gives its cloth back: the frame is fitted again
+            without that detection, so matches, cloud and hand controls may take its vertices."""
+            seen = []
+
+            def _inextensible(tpl_, prev_, regions, *rest, **kw):
+                out = inext_rb(tpl_, prev_, regions, *rest, **kw)
+                kv = lambda r: int(np.intersect1d(r, tpl_.keypoints)[0])
+                kept = {kv(r) for r in out[0]}
+                seen.append([int(np.nonzero(tpl_.keypoints == kv(r))[0][0]) for r in regions if kv(r) not in kept])
+                return out
+
+            with patch.object(hfm, "_inextensible", _inextensible):
+                out = step_rb(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop, hand)
+            if not seen or not seen[-1]:
+                return out
+            kp = np.array(keypoints, np.float64, copy=True)
+            kp[seen[-1]] = np.nan
+            fs.setdefault("drops", []).append((fs["frame"].index, seen[-1]))
+            return step_rb(sim, tpl, previous, matches, kp, switches, params, cloud, samples, cloud_drop, hand)
+
+        hfm.hfm_step = hfm_step
     elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand"):
         pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
@@ -1038,6 +1063,8 @@ def main() -> None:
         log(f"RESULT strain (frame, p99 edge strain, [(strain, vertex kinds, u)] of the 5 most stretched edges, every hfm_step call): {fs['drops']}")
     if a.variant == "model_flow":
         log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
+    if a.variant == "regions_back":
+        log(f"RESULT regions_back (frame, keypoints whose regions the stretch check dropped, refitted without): {fs.get('drops', [])}")
     if a.variant == "oracle_hand":
         log(f"RESULT oracle_hand (frame, true hands, hand points per true hand, mean correction of the flow m): {fs.get('drops', [])}")
     if a.variant == "oracle_matches":
