@@ -112,6 +112,15 @@ Variants:
         0.0188 (43); fold-0 0.0217 / 0.0757 / 0.0659 -> 0.0219 / 0.0385 / 0.0617; flip-0 equal;
         knot chained knot-1 -> 5 0.0289 / 0.0414 / 0.0328 -> 0.0319 / 0.0408 / 0.0320. Radius 0.2
         broke the fold (0.0598). Adopted as ``hfm.retarget_radius`` 0.4.)
+    regions_back: a key region the stretch check drops gives its cloth back: the frame is fitted
+        again without that detection, so matches, cloud and hand controls may take its vertices
+        (hfm_step excludes a proposed region's vertices from them before the check). Measured
+        2026-12-21 (Ours, seeds 0-2 of ``draws.py --chain``, 0 the stored start of 2f86ec1, m,
+        Gauss %; the pipeline 6f7992f in brackets): ring_lift-0 0.0131 (100) / 0.0105 (100) /
+        0.0184 (57) [0.0140 (100) / 0.0101 (100) / 0.0188 (43)], knot chained knot-1 -> 5
+        0.0313 / 0.0407 / 0.0320 [0.0319 / 0.0408 / 0.0320], flip-0 and fold-0 (s0) equal.
+        Sound but worth 0.2-0.3 mm on the means: not adopted alone; a candidate to go with the
+        next hfm.py change (it costs a 67-min repro).
     oracle_hand: every hand point the flow kept moves by the true step of its nearest demo hand
         (``metadata.hands``), and the hands are labelled by that hand: an upper bound for a
         better hand tracker on the same points. Measured 2026-12-21 (Ours, knot-4, stored start
