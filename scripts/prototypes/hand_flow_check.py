@@ -8,8 +8,9 @@ median measured step against the hand's true step; and the clusters ``HandMotion
 
     python scripts/prototypes/hand_flow_check.py knot 55 72
 
-Found (2026-12-21): in knot-4 the pulling hand is merged with the holding one (frames 60-65) and
-its flat-coloured palm defeats the flow when it moves 4-9 cm a frame (66-68); docs/real2sim.md.
+Found (2026-12-21): in knot-4 the pulling hand is merged with the holding one (frames 60-65), and
+from frame 66 its palm is hidden behind an arm (the rendered depth at its pixel 0.66-0.76 m, the
+palm's 1.10-1.14 m), so the flow keeps almost none of its points; docs/real2sim.md.
 """
 
 from __future__ import annotations
@@ -61,7 +62,21 @@ def main() -> None:
             tstep = np.round(true1[h] - true0[h], 3).tolist() if len(true1) == len(true0) else None
             rows.append((h, int(s.sum()), int((s & ok).sum()), int((s & lifted).sum()), int((s & good).sum()), med, tstep))
         label = HandMotion(pts[good], pts[good] + step[good], np.asarray(b.points), cam0, b.depth).hands(hp.hand_gap, hp.min_points)
-        print(t, rows, "clusters", np.bincount(label)[np.unique(label)].tolist() if len(label) else [])
+        print(t, rows, "clusters", np.bincount(label)[np.unique(label)].tolist() if len(label) else [],
+              "palm depth / rendered depth at its pixel, m:", palms(cam1, f.depth, true1))
+
+
+def palms(cam, depth: np.ndarray, hands: np.ndarray) -> list:
+    """For each true hand in a frame: the depth (m) of its palm's centre (``tiebot/render/rgbd.py``
+    draws the palm 3 cm above the grasp) and the rendered depth at that pixel; much less than
+    the palm's, something nearer the camera (an arm) hides the palm; None: outside the image."""
+    out = []
+    for h in hands:
+        uv, z = cam.project(np.asarray(h, np.float64)[None] + [0.0, 0.0, 0.03])
+        u, v = int(uv[0, 0]), int(uv[0, 1])
+        inside = 0 <= v < depth.shape[0] and 0 <= u < depth.shape[1]
+        out.append((round(float(z[0]), 3), round(float(depth[v, u]), 3)) if inside else None)
+    return out
 
 
 if __name__ == "__main__":
