@@ -63,19 +63,22 @@ def main() -> None:
             rows.append((h, int(s.sum()), int((s & ok).sum()), int((s & lifted).sum()), int((s & good).sum()), med, tstep))
         label = HandMotion(pts[good], pts[good] + step[good], np.asarray(b.points), cam0, b.depth).hands(hp.hand_gap, hp.min_points)
         print(t, rows, "clusters", np.bincount(label)[np.unique(label)].tolist() if len(label) else [],
-              "palm depth / rendered depth at its pixel, m:", palms(cam1, f.depth, true1))
+              "per true hand at t (palm depth, rendered depth at its pixel, m; raised pixels within 8 cm):", palms(cam1, f, true1, hp))
 
 
-def palms(cam, depth: np.ndarray, hands: np.ndarray) -> list:
-    """For each true hand in a frame: the depth (m) of its palm's centre (``tiebot/render/rgbd.py``
-    draws the palm 3 cm above the grasp) and the rendered depth at that pixel; much less than
-    the palm's, something nearer the camera (an arm) hides the palm; None: outside the image."""
+def palms(cam, frame, hands: np.ndarray, hp) -> list:
+    """For each true hand in ``frame``: the depth (m) of its palm's centre (``tiebot/render/rgbd.py``
+    draws the palm 3 cm above the grasp), the rendered depth at that pixel (much less: something
+    nearer the camera, an arm, hides the palm; None: outside the image), and how many hand-like
+    pixels lie within 8 cm of it in x-y (``hand_pixels`` without its ``reach`` limit: is it in view)."""
+    raised, _ = hand_pixels(cam, frame.depth, frame.mask, np.asarray(frame.points, np.float64), hp.model_copy(update={"reach": 1e3}))
     out = []
-    for h in hands:
-        uv, z = cam.project(np.asarray(h, np.float64)[None] + [0.0, 0.0, 0.03])
+    for h in np.asarray(hands, np.float64):
+        uv, z = cam.project(h[None] + [0.0, 0.0, 0.03])
         u, v = int(uv[0, 0]), int(uv[0, 1])
-        inside = 0 <= v < depth.shape[0] and 0 <= u < depth.shape[1]
-        out.append((round(float(z[0]), 3), round(float(depth[v, u]), 3)) if inside else None)
+        inside = 0 <= v < frame.depth.shape[0] and 0 <= u < frame.depth.shape[1]
+        near = int((np.linalg.norm(raised[:, :2] - h[:2], axis=1) < 0.08).sum())
+        out.append(((round(float(z[0]), 3), round(float(frame.depth[v, u]), 3)) if inside else None, near))
     return out
 
 
