@@ -126,6 +126,20 @@ Variants:
         better hand tracker on the same points. Measured 2026-12-21 (Ours, knot-4, stored start
         of 2f86ec1, m): 0.0476 -> 0.0456 (last frame 0.0688 -> 0.0548, Gauss 22 -> 43 %); the
         tip follows to frame 66 and is lost at 67, where the pulling hand has 2 points left.
+    oracle_hidden: as oracle_hand, and a true hand with fewer than ``--hidden-points`` (20) flow
+        points within 8 cm (x-y) gets a 3 x 3 x 3 grid of points 2 cm apart standing on its grasp,
+        moved by its true step: the hidden pulling hand of knot frames 66-69 given, an upper bound
+        for a motion prior. Measured 2026-12-21 (Ours, knot-4, stored start of 87d8883, m):
+        0.0551 -> 0.0743 (oracle_hand 0.0701); the tip is lost at frame 57, before the hand hides.
+    hand_seen_near: a vertex within ``--seen-radius`` of a hand point moves by that hand's mean
+        step even when the cloud sees it (a match still takes it first); ``--seen-rest R``: only
+        those within R m (rest) of a vertex the hand already holds. Measured 2026-12-21 (Ours,
+        stored starts of 87d8883, m): any seen vertex: knot-4 0.0551 -> 0.0529, ring_lift-0
+        0.0140 -> 0.0109, fold-0 0.0219 -> 0.0648; --seen-rest 0.03: knot-4 0.0466, fold-0
+        0.0591. Draws: docs/real2sim.md; in the pipeline as ``hand.seen_rest`` (off).
+    ``--hand-wins`` (any variant): a match whose target stretches the cloth against a hand
+        control's is dropped before the stretch check. knot-4 from the stored start: 0.0551 ->
+        0.0551 (the guard still drops the hand at frame 57), with oracle_hand 0.0701 -> 0.0884.
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
@@ -266,6 +280,7 @@ def main() -> None:
     ap.add_argument("key")
     ap.add_argument("--method", default="ours")
     ap.add_argument("--variant", default="")
+    ap.add_argument("--hidden-points", type=int, default=20, help="oracle_hidden: a true hand with fewer flow points than this within 8 cm is given")
     ap.add_argument("--log", type=Path, default=None)
     ap.add_argument("--start", type=Path, default=None, help="start from this --save folder, not the stored run")
     ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json)")
@@ -291,6 +306,9 @@ def main() -> None:
     ap.add_argument("--hand-first", action="store_true", help="with any variant: no key region or match control takes a vertex the hand holds")
     ap.add_argument("--cloud-log", action="store_true", help="with any variant: log the material each cloud control pulls against the truth's at its point")
     ap.add_argument("--hand-fate", action="store_true", help="with any variant: log what becomes of the held vertices in each fit (key region, control, dropped, free)")
+    ap.add_argument("--seen-radius", type=float, default=0.03, help="hand_seen_near: m from a hand point")
+    ap.add_argument("--seen-rest", type=float, default=None, help="hand_seen_near: m (rest) from a held vertex, else any")
+    ap.add_argument("--hand-wins", action="store_true", help="with any variant: a match whose target stretches the cloth against a hand control's (or a match on held cloth) is dropped before the stretch check")
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
@@ -307,6 +325,33 @@ def main() -> None:
     from tiebot.config import load as load_cfg
     from tiebot.real2sim import hfm
 
+    if a.hand_wins:
+        inext_hw = hfm._inextensible
+
+        def _inextensible_hw(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop=(), voters=None):
+            """Matches lose to the hand before the greedy check: a carried part's neighbours lag
+            (the flow loses fast cloth), and the check dropped the hand's controls against them
+            (knot-4 frame 57: 3 of 33 held, the tip folded at u 0.93-0.96)."""
+            verts = np.asarray(verts, np.int64)
+            targets = np.reshape(np.asarray(targets, np.float64), (-1, 3))
+            if voters is None or np.all(voters) or not np.any(voters):
+                return inext_hw(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop, voters)
+            v = np.nonzero(voters)[0]
+            h = np.nonzero(~np.asarray(voters, bool))[0]
+            ex = hfm.stretch_excess(tpl_.vertices[verts[v]], targets[v], tpl_.vertices[verts[h]], targets[h],
+                                    params_.max_strain, params_.strain_tol)
+            lose = v[(ex > 0).any(axis=1)]
+            fs.setdefault("hand_wins", []).append((fs["frame"].index if fs["frame"] is not None else -1, len(lose)))
+            if not len(lose):
+                return inext_hw(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop, voters)
+            stay = np.setdiff1d(np.arange(len(verts)), lose)
+            out = inext_hw(tpl_, prev_, regions, centres, goals, verts[stay], targets[stay], checked - len(lose), params_,
+                           cloud_drop, np.asarray(voters, bool)[np.setdiff1d(np.arange(checked), lose)])
+            verts_out, keep = verts.copy(), np.zeros(len(verts), bool)
+            verts_out[stay], keep[stay] = out[3], out[5]
+            return out[0], out[1], out[2], verts_out, targets, keep
+
+        hfm._inextensible = _inextensible_hw
     if a.variant == "guard_keeps_hand":
         step = hfm.hfm_step
 
@@ -338,6 +383,33 @@ def main() -> None:
                 return held, targets
             near = cKDTree(motion.start).query(mesh[held])[0] < params.motion_radius
             return held[near], targets[near]
+
+        hfm.hand_grasp = hand_grasp
+    elif a.variant == "hand_seen_near":
+        from scipy.spatial import cKDTree
+
+        grasp = hfm.hand_grasp
+
+        def hand_grasp(mesh, motion, held, params):
+            """Seen cloth within --seen-radius of a hand point moves with that hand too (unless a
+            match takes it): the flow loses fast cloth, so the seen end of a carried tip kept no
+            control and the held part folded over it (knot-4 frame 57, u 0.93-0.96)."""
+            held, targets = grasp(mesh, motion, held, params)
+            if not motion.seen:
+                return held, targets
+            hand = cKDTree(motion.start)
+            extra = np.setdiff1d(np.nonzero(hand.query(mesh)[0] < a.seen_radius)[0], held)
+            if a.seen_rest is not None:  # only cloth next to held cloth in the material
+                rest = fs["tpl"].vertices
+                extra = extra[cKDTree(rest[held]).query(rest[extra])[0] < a.seen_rest] if len(held) else extra[:0]
+            if not len(extra):
+                return held, targets
+            label = motion.hands(params.hand_gap, params.min_points)
+            owner = label[hand.query(mesh[extra])[1]]
+            step = motion.end - motion.start
+            disp = np.stack([step[label == c].mean(axis=0) for c in owner])
+            fs.setdefault("drops", []).append((fs["frame"].index, len(extra)))
+            return np.r_[held, extra], np.r_[targets, mesh[extra] + disp]
 
         hfm.hand_grasp = hand_grasp
     elif a.variant == "hand_new_grasps":
@@ -493,7 +565,7 @@ def main() -> None:
             return step_rb(sim, tpl, previous, matches, kp, switches, params, cloud, samples, cloud_drop, hand)
 
         hfm.hfm_step = hfm_step
-    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand"):
+    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand", "oracle_hidden"):
         pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
         guard = hfm._guard
@@ -939,7 +1011,7 @@ def main() -> None:
 
         frames = [oracle(f) for f in frames]
 
-    if a.variant == "oracle_hand":  # every hand point moves by its nearest true hand's step; one label per true hand
+    if a.variant in ("oracle_hand", "oracle_hidden"):  # every hand point moves by its nearest true hand's step; one label per true hand
         from dataclasses import dataclass
         from dataclasses import replace as _replace_hand
 
@@ -956,10 +1028,28 @@ def main() -> None:
 
         true_hands = json.loads(truth.metadata["tiebot"]["hands"])
 
+        # oracle_hidden: a true hand the flow keeps fewer than --hidden-points points of (within
+        # 8 cm) gets a 3 x 3 x 3 grid of points (2 cm apart) standing on its grasp, moved by its
+        # true step: what a motion prior could at best give for a hand behind an arm.
+        grid = np.stack(np.meshgrid(*[np.array([-0.02, 0.0, 0.02])] * 2, np.array([0.0, 0.02, 0.04]), indexing="ij"), -1).reshape(-1, 3)
+
         def oracle_hand(f):
             h0 = np.asarray(true_hands[f.index - 1], np.float64).reshape(-1, 3)
             h1 = np.asarray(true_hands[f.index], np.float64).reshape(-1, 3)
             m = f.hand
+            if a.variant == "oracle_hidden" and len(h0) and len(h1) == len(h0):
+                if m is None:
+                    rec = seg.frames[f.index - 1]
+                    m = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), np.asarray(rec.points, np.float64),
+                                   frame_camera(seg.calibration, rec), rec.depth)
+                start, end = [m.start], [m.end]
+                for i in range(len(h0)):
+                    near = np.linalg.norm(m.start[:, :2] - h0[i, :2], axis=1) < 0.08 if len(m.start) else np.zeros(0, bool)
+                    if near.sum() < a.hidden_points:
+                        start.append(h0[i] + grid)
+                        end.append(h1[i] + grid)
+                        fs.setdefault("added", []).append((f.index, i))
+                m = _replace_hand(m, start=np.concatenate(start), end=np.concatenate(end))
             if m is None or not m.seen or len(h0) == 0:
                 return f
             # a hand gone from the metadata at t (let go): its points keep the flow's motion
@@ -1074,7 +1164,11 @@ def main() -> None:
         log(f"RESULT model_flow (frame, model rows, frame-to-frame rows, rows used): {fs['drops']}")
     if a.variant == "regions_back":
         log(f"RESULT regions_back (frame, keypoints whose regions the stretch check dropped, refitted without): {fs.get('drops', [])}")
-    if a.variant == "oracle_hand":
+    if a.hand_wins:
+        log(f"RESULT hand_wins (frame, matches dropped for the hand) where any: {[x for x in fs.get('hand_wins', []) if x[1]]}")
+    if a.variant == "oracle_hidden":
+        log(f"RESULT oracle_hidden (frame, true hand given grid points): {fs.get('added', [])}")
+    if a.variant in ("oracle_hand", "oracle_hidden"):
         log(f"RESULT oracle_hand (frame, true hands, hand points per true hand, mean correction of the flow m): {fs.get('drops', [])}")
     if a.variant == "oracle_matches":
         log(f"RESULT oracle (frame, matches corrected, largest correction m): {fs['drops']}")

@@ -123,3 +123,34 @@ def test_cloth_nearest_a_stray_hand_point_moves_with_the_hand(world):
     np.testing.assert_allclose(targets - rest[held], np.tile(mean, (len(held), 1)), atol=1e-12)
     _, apart = hand_grasp(rest, motion, [], hp.model_copy(update={"min_points": 1}))
     assert np.ptp(apart - rest[held], axis=0).max() > 0.005  # the old rule: the stray point's cloth moved on its own
+
+
+def test_seen_rest_moves_the_seen_end_of_a_held_part_and_no_other_cloth(world):
+    """The hidden tip is held; the row next to it (u 0.949) is seen and lies within
+    ``hold_radius`` of the hand. With ``seen_rest`` it moves with the hand too; another part of
+    the tie laid beside the tip under the hand (the row at u 0.3, 1 m away in the material)
+    does not, and nor does anything without ``seen_rest``."""
+    _, tpl, _, rest = world
+    u = np.round(tpl.uv[:, 0], 3)
+    tip, end, far = u > 0.95, np.isclose(u, 0.949), np.isclose(u, 0.308)
+    assert end.sum() == far.sum() == tpl.cols
+    mesh = rest.copy()
+    mesh[far] = mesh[far] * [0.0, 1.0, 1.0] + [rest[:, 0].max() + 0.02, 0.0, 0.0]
+    faces = tpl.faces[surface_samples(tpl, 3000, 0)[0]]
+    seen = ~(tip | far)[faces].any(axis=1)  # (the far row's faces now span the tie: not sampled)
+    cloud = np.r_[cloud_of(tpl, rest)[seen], mesh[end], mesh[far]]
+    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    lift = np.array([0.05, 0.0, 0.04])
+    motion = HandMotion(hand0, hand0 + lift, cloud)
+    hp = HFMParams().hand
+    off, _ = hand_grasp(mesh, motion, [], hp, rest)
+    assert set(off) == set(np.nonzero(tip)[0])
+    on = hp.model_copy(update={"seen_rest": 0.03})
+    held, targets = hand_grasp(mesh, motion, [], on, rest)
+    assert set(held) == set(np.nonzero(tip | end)[0])
+    np.testing.assert_allclose(targets - mesh[held], np.tile(lift, (len(held), 1)), atol=1e-12)
+    # Seen cloth moved along is not kept held: the next frame holds the hidden tip alone.
+    again, _ = hand_grasp(mesh, motion, held, hp, rest)
+    assert set(again) == set(np.nonzero(tip)[0])
+    with pytest.raises(ValueError, match="seen_rest"):
+        hand_grasp(mesh, motion, [], on)

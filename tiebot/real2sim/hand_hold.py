@@ -23,7 +23,8 @@ def seen_vertices(mesh: np.ndarray, cloud: np.ndarray, distance: float) -> np.nd
     return cKDTree(cloud).query(mesh)[0] <= distance
 
 
-def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams) -> tuple[np.ndarray, np.ndarray]:
+def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams,
+               rest: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The vertices the hand holds after frame t-1, and their targets (H, 3) for frame t.
 
     Args:
@@ -31,6 +32,10 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         motion: the hand from t-1 to t (:func:`tiebot.perception.hand.hand_motion`).
         held: vertices held after frame t-2 (the previous call's first output).
         params: radii, m.
+        rest: the template's rest positions (V, 3) m; needed with ``params.seen_rest``.
+
+    Raises:
+        ValueError: ``params.seen_rest`` is set and ``rest`` is not given.
 
     A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``,
     or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
@@ -44,7 +49,14 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     vouch for that, and in the knot the vertices held so were mostly ones the estimate had
     misplaced (unseen *because* misplaced: 15–34 cm from the truth, pinned while the truth
     moved 1–8 cm a frame; docs/real2sim.md).
+
+    With ``seen_rest``, cloth the cloud does see moves with the hand too where it lies within
+    ``hold_radius`` of a hand point and within ``seen_rest`` (rest distance) of a vertex held as
+    above: the seen end of a carried part, which the flow loses when it moves fast. It is not
+    kept held into the next frame unless it is unseen then.
     """
+    if params.seen_rest is not None and rest is None:
+        raise ValueError("mesh_sequence.hfm.hand.seen_rest needs the template's rest positions (hand_grasp(rest=...))")
     held = np.asarray(held, np.int64)
     if not motion.seen:
         return np.zeros(0, np.int64), np.zeros((0, 3))
@@ -56,6 +68,14 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     hand = cKDTree(motion.start)
     held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
+    if params.seen_rest is not None and len(held):
+        # Why: knot-4 frame 57, the hand moved 8.8 cm; the held tip went with it, its seen end
+        # (no match left: the flow loses cloth that fast) stayed, and the tip folded over it.
+        near = np.nonzero(hand.query(mesh)[0] < params.hold_radius)[0]
+        near = np.setdiff1d(near, held)
+        rest = np.asarray(rest, np.float64)
+        near = near[cKDTree(rest[held]).query(rest[near])[0] < params.seen_rest] if len(near) else near
+        held = np.r_[held, near].astype(np.int64)
     if not len(held):
         return held, np.zeros((0, 3))
     step = motion.end - motion.start

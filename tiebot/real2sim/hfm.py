@@ -572,7 +572,7 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         flags = []
         hand = None
         if switches.use_hand and f.hand is not None:
-            held, targets = hand_grasp(prev, f.hand, held, params.hand)
+            held, targets = hand_grasp(prev, f.hand, held, params.hand, tpl.vertices)
             hand = (held, targets)
 
         def fit():

@@ -76,7 +76,7 @@ def track_keypoints(detected: np.ndarray, prev: np.ndarray, tpl: ClothTemplate, 
     if prev.shape != (tpl.num_vertices, 3):
         raise ValueError(f"Y_t-1: shape {prev.shape}, the template has {tpl.num_vertices} vertices")
     hp = params.hand
-    held, targets = hand_grasp(prev, motion, np.zeros(0, np.int64) if held is None else held, hp)
+    held, targets = hand_grasp(prev, motion, np.zeros(0, np.int64) if held is None else held, hp, tpl.vertices)
     moved = prev.copy()
     moved[held] = targets
     seen_before = seen_vertices(prev, motion.cloth, hp.seen_distance)
@@ -100,16 +100,17 @@ def track_keypoints(detected: np.ndarray, prev: np.ndarray, tpl: ClothTemplate, 
     return TrackedKeypoints(out, source, held)
 
 
-def held_sets(shapes, motions, params: HFMParams) -> list[np.ndarray]:
+def held_sets(shapes, motions, params: HFMParams, rest: np.ndarray | None = None) -> list[np.ndarray]:
     """The vertices the hand holds after each frame of a run, as HFM's loop carries them.
 
     Args:
         shapes: Y_{t-1} (V, 3) m for each frame t of the run, in order.
         motions: the hand from t-1 to t for the same frames (:class:`HandMotion`).
         params: HFM settings (``hand``).
+        rest: the template's rest positions (V, 3) m, for ``hand.seen_rest``.
     """
     held, out = np.zeros(0, np.int64), []
     for prev, motion in zip(shapes, motions, strict=True):
-        held, _ = hand_grasp(np.asarray(prev, np.float64), motion, held, params.hand)
+        held, _ = hand_grasp(np.asarray(prev, np.float64), motion, held, params.hand, rest)
         out.append(held)
     return out

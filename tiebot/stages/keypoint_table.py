@@ -128,7 +128,7 @@ def tracker(cfg: Config, test: HeldOutFrames):
         raise RecordingError(f"{seg.path}: {e}") from e
     shapes = [true_shape(test.truth_template, test.truth, t, tpl) for t in range(last)]
     # One pass of the hand term over frames 1 .. last-1; after[t - 2] is what it holds after t-1.
-    after = held_sets(shapes[: last - 1], [motions[u] for u in range(1, last)], hfm)
+    after = held_sets(shapes[: last - 1], [motions[u] for u in range(1, last)], hfm, tpl.vertices)
     held = {t: after[t - 2] if t >= 2 else np.zeros(0, np.int64) for t in test.frames}
 
     def track(t: int, detected: np.ndarray) -> TrackedKeypoints:
