@@ -131,12 +131,13 @@ Variants:
         moved by its true step: the hidden pulling hand of knot frames 66-69 given, an upper bound
         for a motion prior. Measured 2026-12-21 (Ours, knot-4, stored start of 87d8883, m):
         0.0551 -> 0.0743 (oracle_hand 0.0701); the tip is lost at frame 57, before the hand hides.
-    hand_seen_near: a vertex within ``--seen-radius`` of a hand point moves by that hand's mean
-        step even when the cloud sees it (a match still takes it first); ``--seen-rest R``: only
-        those within R m (rest) of a vertex the hand already holds. Measured 2026-12-21 (Ours,
-        stored starts of 87d8883, m): any seen vertex: knot-4 0.0551 -> 0.0529, ring_lift-0
+    (hand_seen_near, measured 2026-12-21 and removed: a vertex within 3 cm of a hand point moves
+        by that hand's mean step even when the cloud sees it (a match still takes it first);
+        ``--seen-rest R``: only those within R m (rest) of a vertex the hand already holds. Ours,
+        stored starts of 87d8883, m: any seen vertex: knot-4 0.0551 -> 0.0529, ring_lift-0
         0.0140 -> 0.0109, fold-0 0.0219 -> 0.0648; --seen-rest 0.03: knot-4 0.0466, fold-0
-        0.0591. Draws: docs/real2sim.md; in the pipeline as ``hand.seen_rest`` (off).
+        0.0591. Draws: docs/real2sim.md. In the pipeline as ``hand.seen_rest`` (off): replay it
+        with ``--set hand.seen_rest=0.03``.)
     ``--hand-wins`` (any variant): a match whose target stretches the cloth against a hand
         control's is dropped before the stretch check. knot-4 from the stored start: 0.0551 ->
         0.0551 (the guard still drops the hand at frame 57), with oracle_hand 0.0701 -> 0.0884.
@@ -291,7 +292,7 @@ def main() -> None:
     ap.add_argument("--margin", type=float, default=0.01)
     ap.add_argument("--hidden-margin", default="params", help="override mesh_sequence.hfm.hand.hidden_margin (m, or 'null')")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a top-level mesh_sequence.hfm setting, e.g. max_controls=80 (YAML value)")
+                    help="override a mesh_sequence.hfm setting, e.g. max_controls=80 or hand.seen_rest=0.03 (YAML value)")
     ap.add_argument("--weight", type=float, default=0.5, help="kp_blend: the share of the way to a detection a key region moves")
     ap.add_argument("--share", type=float, default=0.3)
     ap.add_argument("--atlas-grow", action="store_true", help="model_flow: cells first seen after frame 0 are painted from the fits")
@@ -306,8 +307,6 @@ def main() -> None:
     ap.add_argument("--hand-first", action="store_true", help="with any variant: no key region or match control takes a vertex the hand holds")
     ap.add_argument("--cloud-log", action="store_true", help="with any variant: log the material each cloud control pulls against the truth's at its point")
     ap.add_argument("--hand-fate", action="store_true", help="with any variant: log what becomes of the held vertices in each fit (key region, control, dropped, free)")
-    ap.add_argument("--seen-radius", type=float, default=0.03, help="hand_seen_near: m from a hand point")
-    ap.add_argument("--seen-rest", type=float, default=None, help="hand_seen_near: m (rest) from a held vertex, else any")
     ap.add_argument("--hand-wins", action="store_true", help="with any variant: a match whose target stretches the cloth against a hand control's (or a match on held cloth) is dropped before the stretch check")
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
@@ -383,33 +382,6 @@ def main() -> None:
                 return held, targets
             near = cKDTree(motion.start).query(mesh[held])[0] < params.motion_radius
             return held[near], targets[near]
-
-        hfm.hand_grasp = hand_grasp
-    elif a.variant == "hand_seen_near":
-        from scipy.spatial import cKDTree
-
-        grasp = hfm.hand_grasp
-
-        def hand_grasp(mesh, motion, held, params):
-            """Seen cloth within --seen-radius of a hand point moves with that hand too (unless a
-            match takes it): the flow loses fast cloth, so the seen end of a carried tip kept no
-            control and the held part folded over it (knot-4 frame 57, u 0.93-0.96)."""
-            held, targets = grasp(mesh, motion, held, params)
-            if not motion.seen:
-                return held, targets
-            hand = cKDTree(motion.start)
-            extra = np.setdiff1d(np.nonzero(hand.query(mesh)[0] < a.seen_radius)[0], held)
-            if a.seen_rest is not None:  # only cloth next to held cloth in the material
-                rest = fs["tpl"].vertices
-                extra = extra[cKDTree(rest[held]).query(rest[extra])[0] < a.seen_rest] if len(held) else extra[:0]
-            if not len(extra):
-                return held, targets
-            label = motion.hands(params.hand_gap, params.min_points)
-            owner = label[hand.query(mesh[extra])[1]]
-            step = motion.end - motion.start
-            disp = np.stack([step[label == c].mean(axis=0) for c in owner])
-            fs.setdefault("drops", []).append((fs["frame"].index, len(extra)))
-            return np.r_[held, extra], np.r_[targets, mesh[extra] + disp]
 
         hfm.hand_grasp = hand_grasp
     elif a.variant == "hand_new_grasps":
@@ -954,7 +926,15 @@ def main() -> None:
     if a.set:
         import yaml
 
-        params = params.model_validate(params.model_dump() | {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)})
+        from tiebot.config import _deep_merge
+
+        for kv in a.set:  # a dotted key sets a nested one: hand.seen_rest=0.03
+            key, value = kv.split("=", 1)
+            *path, leaf = key.split(".")
+            update = {leaf: yaml.safe_load(value)}
+            for k in reversed(path):
+                update = {k: update}
+            params = params.model_validate(_deep_merge(params.model_dump(), update))
     if a.hidden_margin != "params":
         margin = None if a.hidden_margin == "null" else float(a.hidden_margin)
         params = params.model_copy(update={"hand": params.hand.model_copy(update={"hidden_margin": margin})})

@@ -66,16 +66,15 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         # it: an estimate lagging below the carried part has its vertices on the layer under it.
         unseen |= motion.hidden(mesh, params.hidden_margin)
     hand = cKDTree(motion.start)
-    held = np.union1d(held, np.nonzero((hand.query(mesh)[0] < params.hold_radius) & unseen)[0])
+    near = hand.query(mesh)[0] < params.hold_radius
+    held = np.union1d(held, np.nonzero(near & unseen)[0])
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
     if params.seen_rest is not None and len(held):
         # Why: knot-4 frame 57, the hand moved 8.8 cm; the held tip went with it, its seen end
         # (no match left: the flow loses cloth that fast) stayed, and the tip folded over it.
-        near = np.nonzero(hand.query(mesh)[0] < params.hold_radius)[0]
-        near = np.setdiff1d(near, held)
+        seen = np.nonzero(near & ~unseen)[0]
         rest = np.asarray(rest, np.float64)
-        near = near[cKDTree(rest[held]).query(rest[near])[0] < params.seen_rest] if len(near) else near
-        held = np.r_[held, near].astype(np.int64)
+        held = np.r_[held, seen[cKDTree(rest[held]).query(rest[seen])[0] < params.seen_rest]].astype(np.int64)
     if not len(held):
         return held, np.zeros((0, 3))
     step = motion.end - motion.start
