@@ -198,6 +198,7 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
     match_radius: 0.025   # m; 1 cm lost the matches of a part the estimate lags behind (knot-2: 0.0740 -> 0.0704 m, Gauss code 67 -> 100 %)
     max_controls: 40
     max_displacement: 0.15
+    visible_layer: false  # a match takes a vertex of the face the camera sees at its point, not the nearest (the layer under it at a fold). 3 draws (means, m): fold-0 0.0407 -> 0.0346, ring_lift-0 0.0143 -> 0.0163, flip-0 0.0087 = 0.0087, knot 0.0349 -> 0.0360: off (docs/real2sim.md)
     keypoint_radius: 0.02
     keypoint_max_jump: 0.12
     keypoint_max_turn: 0.6

@@ -379,6 +379,9 @@ class HFMConfig(_Strict):
     match_radius: float = Field(0.01, gt=0, description="a match point takes the nearest mesh vertex within this")
     max_controls: int = Field(40, ge=1, description="match-driven control vertices per frame (farthest-point spread)")
     max_displacement: float = Field(0.15, gt=0, description="matches moving farther between frames are dropped")
+    visible_layer: bool = Field(False, description="a match point takes a vertex of the face the camera sees there (the first face of the "
+                                "last estimate on the ray from the camera through the point, if within match_radius of it), else none; "
+                                "false: the nearest vertex, which at a fold or crossing may lie on the layer under the one seen")
     keypoint_radius: float = Field(0.02, gt=0, description="region pulled by a key vertex (rest distance)")
     keypoint_max_jump: float = Field(0.12, gt=0, description="detections farther than this from the last estimate are dropped")
     keypoint_max_turn: float = Field(0.6, gt=0, description="rad: detected frames turned further from the estimate's are used for position only")

@@ -216,6 +216,16 @@ Variants:
     hand_knn: a held vertex with no hand point within motion_radius follows its ``--knn``
         nearest hand points, not the whole hand's median. 2026-12-17: ring_lift-0 0.0161, knot-2
         0.0222 (pipeline then 0.0158 / 0.0224): the fallback was not the stretch's cause.
+    visible_vertices (with ``--set visible_layer=true``): a match point takes the nearest vertex
+        of Y_{t-1} the camera sees (no face more than ``--vis-tol`` in front of it on the ray),
+        not the pipeline's corner of the face its ray hits. 2026-12-21, Ours, stored starts, m:
+        ring_lift-0 0.0211, fold-0 0.0453 (visible_layer 0.0183 / 0.0199, off 0.0140 / 0.0219).
+    (visible_matches, 2026-12-21, removed: adopted as ``hfm.visible_layer``, off; it reproduces
+        the variant exactly (fold-0 0.0199). Its fallback to the nearest vertex for a match whose
+        ray hits no face near it: fold-0 0.0717. seen_unmatched, removed: ``hand.seen_rest`` only
+        for seen cloth with no matched vertex within --unmatched-radius: fold-0 0.0369 (0 m) /
+        0.0240 (0.02 m) against 0.0591; it dropped 4-5 vertices at frame 3 and none after:
+        the seen cloth by the hand has no matches anyway; docs/real2sim.md.)
 """
 
 from __future__ import annotations
@@ -309,6 +319,7 @@ def main() -> None:
     ap.add_argument("--hand-fate", action="store_true", help="with any variant: log what becomes of the held vertices in each fit (key region, control, dropped, free)")
     ap.add_argument("--hand-wins", action="store_true", help="with any variant: a match whose target stretches the cloth against a hand control's (or a match on held cloth) is dropped before the stretch check")
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
+    ap.add_argument("--vis-tol", type=float, default=0.001, help="visible_vertices: m; a face this much nearer the camera than a vertex hides it")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
@@ -372,8 +383,8 @@ def main() -> None:
 
         grasp = hfm.hand_grasp
 
-        def hand_grasp(mesh, motion, held, params):
-            held, targets = grasp(mesh, motion, held, params)
+        def hand_grasp(mesh, motion, held, params, rest=None):
+            held, targets = grasp(mesh, motion, held, params, rest)
             if not len(held):
                 return held, targets
             if not motion.seen:
@@ -390,10 +401,10 @@ def main() -> None:
         grasp = hfm.hand_grasp
         state = {"seen": None}
 
-        def hand_grasp(mesh, motion, held, params):
+        def hand_grasp(mesh, motion, held, params, rest=None):
             held = np.asarray(held, np.int64)
             seen = cKDTree(motion.cloth).query(mesh)[0] <= params.seen_distance if len(motion.cloth) else np.zeros(len(mesh), bool)
-            new, targets = grasp(mesh, motion, held, params)
+            new, targets = grasp(mesh, motion, held, params, rest)
             if state["seen"] is not None:
                 keep = np.isin(new, held) | state["seen"][new]
                 new, targets = new[keep], targets[keep]
@@ -401,6 +412,36 @@ def main() -> None:
             return new, targets
 
         hfm.hand_grasp = hand_grasp
+    elif a.variant == "visible_vertices":
+        # With --set visible_layer=true: a match point takes the nearest vertex of Y_{t-1} that the
+        # camera sees (nothing on the ray from the camera to it nearer than --vis-tol in front of it),
+        # within match_radius; none: dropped. (The pipeline's rule wants the ray through the point to
+        # hit a face within match_radius of it: ring_lift-0 0.0140 -> 0.0183.)
+        import open3d as o3d
+        from scipy.spatial import cKDTree
+
+        def visible_layer(mesh, faces, matches, eye, radius):
+            if matches is None or len(matches) == 0:
+                return matches
+            scene = o3d.t.geometry.RaycastingScene()
+            scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(mesh, np.float32)), o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
+            ray = mesh - eye
+            dist = np.linalg.norm(ray, axis=1)
+            rays = np.c_[np.broadcast_to(eye, mesh.shape), ray / dist[:, None]].astype(np.float32)
+            th = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
+            vis = np.nonzero(~(th < dist - a.vis_tol))[0]
+            p0 = matches[:, 4:7].astype(np.float64)
+            d, k = cKDTree(mesh[vis]).query(p0)
+            ok = d < radius
+            out = np.array(matches[ok], np.float64, copy=True)
+            shift = mesh[vis[k[ok]]] - out[:, 4:7]
+            out[:, 4:7] += shift
+            out[:, 7:10] += shift
+            d_all = cKDTree(mesh).query(p0)[0] < radius
+            fs.setdefault("vis_log", []).append((fs["frame"].index, len(p0), len(vis), int(d_all.sum()), int(ok.sum())))
+            return out
+
+        hfm.visible_layer = visible_layer
     elif a.variant in ("free_space", "free_space_cmp"):
         step = hfm.hfm_step
 
@@ -629,8 +670,8 @@ def main() -> None:
         grasp_of = hfm.hand_grasp
         fs["held"] = np.zeros(0, np.int64)
 
-        def hand_grasp(mesh, motion, held, params):
-            fs["held"], targets = grasp_of(mesh, motion, held, params)
+        def hand_grasp(mesh, motion, held, params, rest=None):
+            fs["held"], targets = grasp_of(mesh, motion, held, params, rest)
             return fs["held"], targets
 
         hfm.hand_grasp = hand_grasp
@@ -695,11 +736,11 @@ def main() -> None:
 
         grasp = hfm.hand_grasp
 
-        def hand_grasp(mesh, motion, held, params):
+        def hand_grasp(mesh, motion, held, params, rest=None):
             """The pipeline's held set; each hand (hand points clustered, 5 cm single linkage)
             moves the held vertices nearest it by one rigid motion (Kabsch of its points from
             t-1 to t), not each vertex by its own median."""
-            held, targets = grasp(mesh, motion, held, params)
+            held, targets = grasp(mesh, motion, held, params, rest)
             if not len(held):
                 return held, targets
             p0, p1 = np.asarray(motion.start, np.float64), np.asarray(motion.end, np.float64)
@@ -753,11 +794,11 @@ def main() -> None:
 
         grasp = hfm.hand_grasp
 
-        def hand_grasp(mesh, motion, held, params):
+        def hand_grasp(mesh, motion, held, params, rest=None):
             """The pipeline's held set and motion, except that a held vertex with no hand point
             within ``motion_radius`` takes the median motion of its ``--knn`` nearest hand
             points, not of the whole hand (arm included)."""
-            held, targets = grasp(mesh, motion, held, params)
+            held, targets = grasp(mesh, motion, held, params, rest)
             if not len(held):
                 return held, targets
             p0 = np.asarray(motion.start, np.float64)
@@ -798,8 +839,8 @@ def main() -> None:
     elif a.variant == "hand_rows":
         grasp = hfm.hand_grasp
 
-        def hand_grasp(mesh, motion, held, params):
-            held, targets = grasp(mesh, motion, held, params)
+        def hand_grasp(mesh, motion, held, params, rest=None):
+            held, targets = grasp(mesh, motion, held, params, rest)
             if not len(held):
                 return held, targets
             cols = fs["tpl"].cols
@@ -884,8 +925,8 @@ def main() -> None:
         from scipy.spatial import cKDTree
 
         inext_fate, grasp_fate = hfm._inextensible, hfm.hand_grasp
-        def hand_grasp(mesh, motion, held, params):
-            held, targets = grasp_fate(mesh, motion, held, params)
+        def hand_grasp(mesh, motion, held, params, rest=None):
+            held, targets = grasp_fate(mesh, motion, held, params, rest)
             fs["hands_now"] = 0
             if len(held) and params.motion == "hand":  # the hands the held cloth follows, as hand_grasp counts them
                 label = motion.hands(params.hand_gap, params.min_points)
@@ -1114,6 +1155,11 @@ def main() -> None:
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")
     log("RESULT per frame (frame, new, stored, held, guard): " + str([(int(i), round(float(e), 3), round(float(o), 3), int(h), g)
                                                                       for i, e, o, h, g in zip(new.index, new.error_m, old[a.method], new.held, new.guard)]))
+    if a.variant == "visible_vertices":
+        seen_f = {}
+        for i, n, g, m, k in fs.get("vis_log", []):
+            seen_f.setdefault(i, (n, g, m, k))  # the first call of each frame (its fit)
+        log(f"RESULT visible_vertices (frame, matches, vertices seen, matches within match_radius of any vertex, kept): {[(i,) + v for i, v in seen_f.items()]}")
     if a.variant == "cloud_side":
         log(f"RESULT cloud_side (frame, side-mismatched points, unexplained points): {fs['side_pulls']}")
     log("RESULT tip (frame, tip error m, tip x, true tip x, held u range): " + str([

@@ -6,7 +6,9 @@ For frame t, from the estimate Y_{t-1}:
 * **local matches** (``use_matches``): each match point of frame t-1 takes its nearest mesh
   vertex of Y_{t-1} (within ``match_radius``); that vertex is pinned and moved by the match's
   displacement. Vertices with several matches take their median displacement; at most
-  ``max_controls`` of them, spread by farthest-point sampling;
+  ``max_controls`` of them, spread by farthest-point sampling. With ``visible_layer`` (not in
+  the paper) the point takes a vertex of the face the camera sees there instead
+  (:func:`visible_layer`): at a fold the nearest vertex is often on the layer under the one seen;
 * **cloud points the mesh does not explain** (``use_cloud``, not in the paper): cloud points
   of frame t farther than ``cloud_distance`` from Y_{t-1}'s surface are farthest-point
   sampled (``cloud_controls``), and each pulls its nearest free vertex onto itself. A part
@@ -163,6 +165,43 @@ def matched_vertices(mesh: np.ndarray, matches: np.ndarray | None, params: HFMPa
     vert, disp = vert[order], disp[order]
     uniq, start = np.unique(vert, return_index=True)
     return uniq, np.stack([np.median(d, axis=0) for d in np.split(disp, start[1:])])
+
+
+def visible_layer(mesh: np.ndarray, faces: np.ndarray, matches: np.ndarray | None, eye: np.ndarray,
+                  radius: float) -> np.ndarray | None:
+    """The matches (M', 10) of frame t, each moved onto the vertex of ``mesh`` (Y_{t-1}, (V, 3))
+    that the camera sees at its point of t-1: its start ``x0 y0 z0`` becomes the nearest corner
+    (to the point) of the first face on the ray from ``eye`` (the camera centre at t-1, m)
+    through the point, its end moves with it, so :func:`matched_vertices` gives that vertex the
+    match's displacement. A match whose ray hits no face within ``radius`` of its point is
+    dropped: the estimate has no seen cloth there to take it.
+
+    Why: the nearest vertex to a point seen on the upper layer of a fold or crossing is as often
+    one of the layer under it; fold-0's crease (u 0.6-0.7) and the tip laid over u 0.2-0.45 had
+    5-40 matches a frame with displacements 2 cm or more off the true ones, even on the true mesh,
+    and the still layer was dragged along with the moving one.
+    """
+    if matches is None or len(matches) == 0:
+        return matches
+    import open3d as o3d
+
+    p0 = matches[:, 4:7].astype(np.float64)
+    ray = p0 - np.asarray(eye, np.float64)
+    ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(mesh, np.float32)), o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
+    rays = np.c_[np.broadcast_to(np.asarray(eye, np.float64), p0.shape), ray].astype(np.float32)
+    hit = scene.cast_rays(o3d.core.Tensor(rays))
+    t, face = hit["t_hit"].numpy().astype(np.float64), hit["primitive_ids"].numpy().astype(np.int64)
+    ok = np.isfinite(t) & np.isfinite(p0).all(axis=1)
+    ok[ok] = np.linalg.norm(eye + ray[ok] * t[ok, None] - p0[ok], axis=1) < radius
+    corners = np.asarray(faces, np.int64)[face[ok]]
+    vert = corners[np.arange(len(corners)), np.linalg.norm(mesh[corners] - p0[ok, None], axis=2).argmin(axis=1)]
+    out = np.array(matches[ok], np.float64, copy=True)
+    shift = mesh[vert] - out[:, 4:7]
+    out[:, 4:7] += shift
+    out[:, 7:10] += shift
+    return out
 
 
 def match_controls(mesh: np.ndarray, matches: np.ndarray | None, params: HFMParams, exclude: np.ndarray = ()) -> tuple[np.ndarray, np.ndarray]:
@@ -543,6 +582,7 @@ class FrameInput:
     matches: np.ndarray | None
     hand: HandMotion | None = None
     hand_points: tuple[np.ndarray, np.ndarray] | None = None
+    eye: np.ndarray | None = None  # the camera centre (3,) m at frame t-1, for ``visible_layer``; None: unknown
 
 
 def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switches: Switches, params: HFMParams,
@@ -575,6 +615,10 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             held, targets = hand_grasp(prev, f.hand, held, params.hand, tpl.vertices)
             hand = (held, targets)
 
+        matches = f.matches
+        if params.visible_layer and f.eye is not None:
+            matches = visible_layer(prev, tpl.faces, matches, f.eye, params.match_radius)
+
         def fit():
             """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
             # Hand points go only where the frames carry them (keypoints.net.hand): any other
@@ -584,10 +628,10 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             if uses_kp and kp is None:
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
-                kp = gate_keypoints(prev, tpl, kp, f.matches, params, cloud if switches.gate_unseen else None)
-            y = hfm_step(sim, tpl, prev, f.matches, kp, switches, params, cloud, samples, hand=hand)
+                kp = gate_keypoints(prev, tpl, kp, matches, params, cloud if switches.gate_unseen else None)
+            y = hfm_step(sim, tpl, prev, matches, kp, switches, params, cloud, samples, hand=hand)
             if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
-                y, n, note = _guard(sim, tpl, prev, f.matches, kp, switches, params, y, prev_n, cloud, samples, hand)
+                y, n, note = _guard(sim, tpl, prev, matches, kp, switches, params, y, prev_n, cloud, samples, hand)
                 return (*y, n, note)
             return (*y, None, "")
 

@@ -41,6 +41,7 @@ from tiebot.perception.flow import TwoWayFlow
 from tiebot.perception.hand import frame_hand, hand_motion
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, cpd_step, estimate, measure, surface_samples
+from tiebot.render.camera import frame_camera
 
 log = logging.getLogger(__name__)
 
@@ -207,8 +208,10 @@ def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path, hands: bo
             hand_points = frame_hand(seg.calibration, f, hp) if cfg.keypoints.net.hand else None
         except ValueError as e:
             raise RecordingError(f"{seg_path}: {e}") from e
+        # The matches start in frame t-1: its camera saw their points (hfm.visible_layer).
+        eye = frame_camera(seg.calibration, seg.frames[t - 1]).pose[:3, 3] if t > 0 else None
         frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches, hand,
-                                 hand_points))
+                                 hand_points, eye))
     return seg, span, frames
 
 
