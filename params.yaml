@@ -225,6 +225,7 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
       motion: hand        # hand: the held vertices nearest a hand all move by its mean motion; local: each by the median of the hand points within motion_radius (3 draws, Ours, m: ring_lift-0 0.0155 -> 0.0111, fold-0 0.0796 -> 0.0717, knot-2 0.0235 -> 0.0263; docs/real2sim.md)
       hand_gap: 0.05      # m: hand points this near each other are one hand (single linkage)
       seen_rest: null     # m (rest): seen cloth within hold_radius of a hand and this near held cloth moves with the hand too. 0.03, 3 draws (means, m): flip-0 0.0087 -> 0.0075, fold-0 0.0407 -> 0.0352, knot 0.0349 -> 0.0324, ring_lift-0 0.0143 -> 0.0153; Table 2 with it (one run): flip 0.0077 -> 0.0074, ring_lift 0.0131 -> 0.0106, fold 0.0212 -> 0.0574, knot 0.0290 -> 0.0316: off (docs/real2sim.md)
+      grow_rest: null     # m (rest): a hand holding cloth starts holding more only this near what it held (another strand under a lifted part stays). 0.1, 3 draws (means, m): ring_lift-0 0.0143 -> 0.0131 (better in each), knot 0.0349 -> 0.0328, flip-0 0.0087 =, fold-0 0.0407 -> 0.0438; off until Table 2 measures it (docs/real2sim.md)
       motion_radius: 0.06 # motion local: a held vertex moves by the median motion of the hand points this near it
   cpd: {alpha: 2.0, beta: 0.1, iterations: 50, points: 1500}
   align: {side: auto, scale: false, settle_steps: 300}

@@ -371,6 +371,8 @@ class HandConfig(_Strict):
     motion: Literal["hand", "local"] = Field("hand", description="hand: the held vertices nearest one hand all move by that hand's mean motion; local: each by the median motion of the hand points within motion_radius (pins neighbours apart: held edges stretched up to 6.8x on ring_lift)")
     hand_gap: float = Field(0.05, gt=0, description="motion 'hand': hand points within this of each other are one hand (single linkage)")
     seen_rest: float | None = Field(None, gt=0, description="seen cloth within hold_radius of a hand point and within this rest distance of a held vertex moves with the hand too (the seen end of a carried part); null: off")
+    grow_rest: float | None = Field(None, gt=0, description="m of rest distance: a hand already holding cloth starts holding more only within this of cloth it held "
+                                    "the frame before (another strand hidden under a lifted part stays where it is); null: off")
 
 
 class HFMConfig(_Strict):

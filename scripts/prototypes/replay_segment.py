@@ -226,6 +226,10 @@ Variants:
         for seen cloth with no matched vertex within --unmatched-radius: fold-0 0.0369 (0 m) /
         0.0240 (0.02 m) against 0.0591; it dropped 4-5 vertices at frame 3 and none after:
         the seen cloth by the hand has no matches anyway; docs/real2sim.md.)
+    (hold_connected, 2026-12-21, removed: adopted as ``hand.grow_rest``, off; ``--set
+        hand.grow_rest=0.1`` gives it. cloud_explained, removed: a cloud point within
+        cloud_distance of a matched or held vertex's target pulls no free vertex; ring_lift-0
+        0.0142 (visible_layer off) / 0.0272 (on): not what drags its tail; docs/real2sim.md.)
 """
 
 from __future__ import annotations

@@ -154,3 +154,28 @@ def test_seen_rest_moves_the_seen_end_of_a_held_part_and_no_other_cloth(world):
     assert set(again) == set(np.nonzero(tip)[0])
     with pytest.raises(ValueError, match="seen_rest"):
         hand_grasp(mesh, motion, [], on)
+
+
+def test_grow_rest_keeps_another_strand_under_the_hand_out_of_its_hold(world):
+    """The hand holds the hidden tip; the next rows (u 0.93-0.95) and a row of another part of
+    the tie (u 0.3, 1 m away in the material) laid under the hand are hidden too. With
+    ``grow_rest`` the hand takes the rows next to what it held and leaves the other strand;
+    without, it takes both. The first grasp (nothing held yet) is not limited."""
+    _, tpl, _, rest = world
+    u = np.round(tpl.uv[:, 0], 3)
+    tip, nxt, far = u > 0.95, (u > 0.925) & (u <= 0.95), np.isclose(u, 0.308)
+    mesh = rest.copy()
+    mesh[far] = mesh[far] * [0.0, 1.0, 1.0] + [rest[:, 0].max() + 0.02, 0.0, 0.0]
+    faces = tpl.faces[surface_samples(tpl, 3000, 0)[0]]
+    hidden = tip | nxt | far
+    cloud = cloud_of(tpl, rest)[~hidden[faces].any(axis=1)]
+    hand0 = np.r_[rest[tip | nxt], mesh[far]] + [0.0, 0.0, 0.02]
+    motion = HandMotion(hand0, hand0 + [0.05, 0.0, 0.04], cloud)
+    hp = HFMParams().hand
+    held_tip = np.nonzero(tip)[0]
+    assert set(hand_grasp(mesh, motion, held_tip, hp, rest)[0]) == set(np.nonzero(hidden)[0])
+    on = hp.model_copy(update={"grow_rest": 0.1})
+    assert set(hand_grasp(mesh, motion, held_tip, on, rest)[0]) == set(np.nonzero(tip | nxt)[0])
+    assert set(hand_grasp(mesh, motion, [], on, rest)[0]) == set(np.nonzero(hidden)[0])
+    with pytest.raises(ValueError, match="grow_rest"):
+        hand_grasp(mesh, motion, held_tip, on)

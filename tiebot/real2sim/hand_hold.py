@@ -32,10 +32,10 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         motion: the hand from t-1 to t (:func:`tiebot.perception.hand.hand_motion`).
         held: vertices held after frame t-2 (the previous call's first output).
         params: radii, m.
-        rest: the template's rest positions (V, 3) m; needed with ``params.seen_rest``.
+        rest: the template's rest positions (V, 3) m; needed with ``params.seen_rest`` or ``params.grow_rest``.
 
     Raises:
-        ValueError: ``params.seen_rest`` is set and ``rest`` is not given.
+        ValueError: ``params.seen_rest`` or ``params.grow_rest`` is set and ``rest`` is not given.
 
     A vertex is held when the cloud of t-1 does not see it (nothing within ``seen_distance``,
     or, with ``hidden_margin``, the depth of t-1 that much in front of it) and a hand point lies
@@ -50,13 +50,18 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     misplaced (unseen *because* misplaced: 15–34 cm from the truth, pinned while the truth
     moved 1–8 cm a frame; docs/real2sim.md).
 
+    With ``grow_rest``, a hand that holds cloth already starts holding more only within
+    ``grow_rest`` (rest distance) of what it held: hidden cloth of another strand under the
+    carried part is not taken along. The first grasp (nothing held) is not limited.
+
     With ``seen_rest``, cloth the cloud does see moves with the hand too where it lies within
     ``hold_radius`` of a hand point and within ``seen_rest`` (rest distance) of a vertex held as
     above: the seen end of a carried part, which the flow loses when it moves fast. It is not
     kept held into the next frame unless it is unseen then.
     """
-    if params.seen_rest is not None and rest is None:
-        raise ValueError("mesh_sequence.hfm.hand.seen_rest needs the template's rest positions (hand_grasp(rest=...))")
+    for key in ("seen_rest", "grow_rest"):
+        if getattr(params, key) is not None and rest is None:
+            raise ValueError(f"mesh_sequence.hfm.hand.{key} needs the template's rest positions (hand_grasp(rest=...))")
     held = np.asarray(held, np.int64)
     if not motion.seen:
         return np.zeros(0, np.int64), np.zeros((0, 3))
@@ -67,7 +72,13 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         unseen |= motion.hidden(mesh, params.hidden_margin)
     hand = cKDTree(motion.start)
     near = hand.query(mesh)[0] < params.hold_radius
-    held = np.union1d(held, np.nonzero(near & unseen)[0])
+    new = np.setdiff1d(np.nonzero(near & unseen)[0], held)
+    if params.grow_rest is not None and len(held) and len(new):
+        # Why: ring_lift-0, the hand lifting u 0.63-0.74 came to hold u 0.47 and 0.9 by frame 4,
+        # the strands at the crossing under the lifted side, and carried them: the tail dragged.
+        r = np.asarray(rest, np.float64)
+        new = new[cKDTree(r[held]).query(r[new])[0] < params.grow_rest]
+    held = np.union1d(held, new)
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
     if params.seen_rest is not None and len(held):
         # Why: knot-4 frame 57, the hand moved 8.8 cm; the held tip went with it, its seen end
