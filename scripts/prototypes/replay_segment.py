@@ -421,19 +421,18 @@ def main() -> None:
         # camera sees (nothing on the ray from the camera to it nearer than --vis-tol in front of it),
         # within match_radius; none: dropped. (The pipeline's rule wants the ray through the point to
         # hit a face within match_radius of it: ring_lift-0 0.0140 -> 0.0183.)
-        import open3d as o3d
         from scipy.spatial import cKDTree
+
+        from tiebot.render.ground_truth import cast_first_hits
 
         def visible_layer(mesh, faces, matches, eye, radius):
             if matches is None or len(matches) == 0:
                 return matches
-            scene = o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(mesh, np.float32)), o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
             ray = mesh - eye
             dist = np.linalg.norm(ray, axis=1)
-            rays = np.c_[np.broadcast_to(eye, mesh.shape), ray / dist[:, None]].astype(np.float32)
-            th = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
-            vis = np.nonzero(~(th < dist - a.vis_tol))[0]
+            face, bary = cast_first_hits(mesh, faces, np.c_[np.broadcast_to(eye, mesh.shape), ray / dist[:, None]])
+            hit = np.einsum("nk,nkd->nd", bary, mesh[np.asarray(faces, np.int64)[np.maximum(face, 0)]])
+            vis = np.nonzero((face < 0) | (np.linalg.norm(hit - eye, axis=1) >= dist - a.vis_tol))[0]
             p0 = matches[:, 4:7].astype(np.float64)
             d, k = cKDTree(mesh[vis]).query(p0)
             ok = d < radius

@@ -63,6 +63,7 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         if getattr(params, key) is not None and rest is None:
             raise ValueError(f"mesh_sequence.hfm.hand.{key} needs the template's rest positions (hand_grasp(rest=...))")
     held = np.asarray(held, np.int64)
+    rest = None if rest is None else np.asarray(rest, np.float64)
     if not motion.seen:
         return np.zeros(0, np.int64), np.zeros((0, 3))
     unseen = ~seen_vertices(mesh, motion.cloth, params.seen_distance)
@@ -76,15 +77,13 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     if params.grow_rest is not None and len(held) and len(new):
         # Why: ring_lift-0, the hand lifting u 0.63-0.74 came to hold u 0.47 and 0.9 by frame 4,
         # the strands at the crossing under the lifted side, and carried them: the tail dragged.
-        r = np.asarray(rest, np.float64)
-        new = new[cKDTree(r[held]).query(r[new])[0] < params.grow_rest]
+        new = new[cKDTree(rest[held]).query(rest[new])[0] < params.grow_rest]
     held = np.union1d(held, new)
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
     if params.seen_rest is not None and len(held):
         # Why: knot-4 frame 57, the hand moved 8.8 cm; the held tip went with it, its seen end
         # (no match left: the flow loses cloth that fast) stayed, and the tip folded over it.
         seen = np.nonzero(near & ~unseen)[0]
-        rest = np.asarray(rest, np.float64)
         held = np.r_[held, seen[cKDTree(rest[held]).query(rest[seen])[0] < params.seen_rest]].astype(np.int64)
     if not len(held):
         return held, np.zeros((0, 3))

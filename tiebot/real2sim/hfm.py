@@ -183,19 +183,18 @@ def visible_layer(mesh: np.ndarray, faces: np.ndarray, matches: np.ndarray | Non
     """
     if matches is None or len(matches) == 0:
         return matches
-    import open3d as o3d
+    from tiebot.render.ground_truth import cast_first_hits  # Open3D: only where the rule is on
 
+    eye = np.asarray(eye, np.float64)
     p0 = matches[:, 4:7].astype(np.float64)
-    ray = p0 - np.asarray(eye, np.float64)
+    ray = p0 - eye
     ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(mesh, np.float32)), o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
-    rays = np.c_[np.broadcast_to(np.asarray(eye, np.float64), p0.shape), ray].astype(np.float32)
-    hit = scene.cast_rays(o3d.core.Tensor(rays))
-    t, face = hit["t_hit"].numpy().astype(np.float64), hit["primitive_ids"].numpy().astype(np.int64)
-    ok = np.isfinite(t) & np.isfinite(p0).all(axis=1)
-    ok[ok] = np.linalg.norm(eye + ray[ok] * t[ok, None] - p0[ok], axis=1) < radius
-    corners = np.asarray(faces, np.int64)[face[ok]]
+    face, bary = cast_first_hits(mesh, faces, np.c_[np.broadcast_to(eye, p0.shape), ray])
+    ok = (face >= 0) & np.isfinite(p0).all(axis=1)
+    corners = np.asarray(faces, np.int64)[np.where(ok, face, 0)]
+    hit = np.einsum("nk,nkd->nd", bary, mesh[corners])
+    ok &= np.linalg.norm(hit - p0, axis=1) < radius
+    corners = corners[ok]
     vert = corners[np.arange(len(corners)), np.linalg.norm(mesh[corners] - p0[ok, None], axis=2).argmin(axis=1)]
     out = np.array(matches[ok], np.float64, copy=True)
     shift = mesh[vert] - out[:, 4:7]

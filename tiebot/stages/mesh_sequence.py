@@ -75,9 +75,10 @@ def code_digest() -> str:
     from tiebot.nets import cpu_kernels, keypoint_train, pointnet2
     from tiebot.perception import flow, hand, keypoints
     from tiebot.real2sim import hand_hold, hfm, keypoint_data, keypoint_retrain
+    from tiebot.render import ground_truth  # hfm.visible_layer's ray casts
 
     mods = (hfm, hand_hold, sim, template, topology, keypoint_frames, keypoints, hand, flow, keypoint_retrain, keypoint_data,
-            pointnet2, keypoint_train, cpu_kernels)
+            pointnet2, keypoint_train, cpu_kernels, ground_truth)
     h = hashlib.sha256()
     for m in (*mods, sys.modules[__name__]):
         h.update(Path(inspect.getfile(m)).read_bytes())
