@@ -14,8 +14,6 @@ Shapes of one call are simulated as batched worlds of one :class:`~tiebot.cloth.
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +23,7 @@ from tiebot.cloth.keypoint_frames import keypoint_poses, point_labels
 from tiebot.cloth.sim import ClothSim, Pose
 from tiebot.cloth.template import ClothTemplate
 from tiebot.config import HandConfig, KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
+from tiebot.io.workers import process_pool
 from tiebot.perception.hand import hand_pixels
 from tiebot.perception.keypoints import sample_cloud
 from tiebot.render.camera import PinholeCamera, look_at
@@ -143,7 +142,7 @@ class ShapeMaker:
         self.template, self.material, self.sim_cfg, self.params, self.device = template, material, sim_cfg, params, device
         self._pool = None
         if device == "cpu" and params.workers > 1:
-            self._pool = ProcessPoolExecutor(max_workers=params.workers, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = process_pool(params.workers)
 
     def close(self) -> None:
         if self._pool is not None:

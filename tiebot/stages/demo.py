@@ -11,10 +11,8 @@ ground-truth mesh, visible-cloth mask and per-pixel material UV per frame; phase
 from __future__ import annotations
 
 import json
-import multiprocessing
 import logging
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +22,7 @@ from tiebot.cloth.template import ClothTemplate, make_tie, make_towel
 from tiebot.cloth.topology import count_self_intersections, gauss_code
 from tiebot.config import Config
 from tiebot.io.atomic import write_text
+from tiebot.io.workers import process_pool
 from tiebot.io.recording import Calibration, Frame, RecordingWriter
 from tiebot.render.camera import PinholeCamera
 from tiebot.render.rgbd import ClothMesh, Occluder, Renderer
@@ -156,7 +155,7 @@ def run(cfg: Config, out_dir: Path = Path("data/demo"), report_dir: Path = Path(
     if cfg.demo.workers > 1 and len(names) > 1:
         # Warp runs CPU kernels on one thread: one process per core. Longest case first.
         order = sorted(names, key=lambda n: n != "knot")
-        with ProcessPoolExecutor(max_workers=cfg.demo.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with process_pool(cfg.demo.workers) as pool:
             futures = {n: pool.submit(simulate_case, n, cfg_json) for n in order}
             results = {n: futures[n].result() for n in names}
     else:

@@ -36,6 +36,7 @@ from tiebot.config import Config
 from tiebot.io.atomic import write_text
 from tiebot.io.mesh import MeshData, read_ply, write_ply
 from tiebot.io.recording import Frame, RecordingError, RecordingWriter, read_recording
+from tiebot.io.workers import process_pool
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
 from tiebot.perception.flow import TwoWayFlow
 from tiebot.perception.hand import frame_hand, hand_motion
@@ -280,10 +281,7 @@ def run(cfg: Config, key: str, segment_dir: Path = Path("data/segment"), match_d
     args = (segment_dir, match_dir, model_dir, mesh_dir)
     summary = {"case": spec.case, "segment": spec.index, "frames": [span.start, span.stop - 1], "methods": {}}
     if ms.workers > 1 and len(ms.methods) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=ms.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with process_pool(ms.workers) as pool:
             jobs = {m: pool.submit(method_job, cfg, key, m, *args) for m in ms.methods}
             summary["methods"] = {m: j.result() for m, j in jobs.items()}
     else:
