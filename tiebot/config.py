@@ -373,6 +373,8 @@ class HandConfig(_Strict):
     seen_rest: float | None = Field(None, gt=0, description="seen cloth within hold_radius of a hand point and within this rest distance of a held vertex moves with the hand too (the seen end of a carried part); null: off")
     grow_rest: float | None = Field(None, gt=0, description="m of rest distance: a hand already holding cloth starts holding more only within this of cloth it held "
                                     "the frame before (another strand hidden under a lifted part stays where it is); null: off")
+    grow_hand_hidden: bool = Field(False, description="a hand already holding cloth does not start holding cloth that seen cloth hides from frame t-1's camera "
+                                   "(another strand under a lifted part), only cloth the hand hides or the cloud misses")
 
 
 class HFMConfig(_Strict):

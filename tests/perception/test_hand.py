@@ -106,3 +106,23 @@ def test_a_lone_point_far_from_the_hand_is_not_a_second_hand():
     # No cluster big enough to be a hand: the labels stay as they were.
     few = HandMotion(start[[0, len(a), -1]], start[[0, len(a), -1]], np.zeros((0, 3)))
     np.testing.assert_array_equal(few.hands(0.05, min_points=5), few.hands(0.05))
+
+
+def test_under_cloth_tells_cloth_that_hides_a_point_from_the_hand_that_does():
+    """A camera 1 m above the table looking down; the depth of t-1 reads a surface 10 cm up
+    over the left half of the image (a lifted layer of cloth: cloud points there) and over the
+    right half (the hand: hand points there). A table point under either is hidden; only the
+    one under the cloth is under cloth. A point nothing hides is not."""
+    k = np.array([[400.0, 0, 200], [0, 400.0, 150], [0, 0, 1]])
+    cam = PinholeCamera(k, 400, 300, look_at([0, 0, 1.0], [0, 0, 0], [0, 1, 0]))
+    depth = np.full((300, 400), 0.9)
+    depth[:, 190:210] = 1.0  # a gap: the table itself seen
+    xs = np.linspace(-0.2, 0.2, 41)
+    grid = np.stack(np.meshgrid(xs, xs), -1).reshape(-1, 2)
+    layer = np.c_[grid, np.full(len(grid), 0.1)]
+    cloth_side, hand_side = layer[layer[:, 0] < -0.03], layer[layer[:, 0] > 0.03]
+    motion = HandMotion(hand_side, hand_side, cloth_side, cam, depth)
+    points = np.array([[-0.1, 0.05, 0.0], [0.1, 0.05, 0.0], [0.0, 0.05, 0.0]])  # under cloth, under the hand, in the gap
+    np.testing.assert_array_equal(motion.hidden(points, 0.02), [True, True, False])
+    np.testing.assert_array_equal(motion.under_cloth(points, 0.02), [True, False, False])
+    assert not HandMotion(hand_side, hand_side, cloth_side).under_cloth(points, 0.02).any()  # no view: cannot tell

@@ -79,6 +79,27 @@ class HandMotion:
         out[inside[ok]] = d[ok] < z[inside[ok]] - margin
         return out
 
+    def under_cloth(self, points: np.ndarray, margin: float) -> np.ndarray:
+        """(N,) whether what hides each point (N, 3) from frame t-1's camera (depth more than
+        ``margin`` m in front of it, as :meth:`hidden`) is seen cloth rather than the hand:
+        the surface point there lies nearer a ``cloth`` point than a hand point. False where
+        nothing hides the point or that cannot be told."""
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        out = np.zeros(len(points), bool)
+        hid = np.nonzero(self.hidden(points, margin))[0]
+        if not len(hid) or not len(self.cloth):
+            return out
+        uv, z = self.camera.project(points[hid])
+        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        eye = self.camera.pose[:3, 3]
+        # The surface on the point's ray at the depth read there (depth is along the optical
+        # axis, so the ray scales by d / z).
+        front = eye + (points[hid] - eye) * (np.asarray(self.depth, np.float64)[r, c] / z)[:, None]
+        to_cloth = cKDTree(self.cloth).query(front)[0]
+        to_hand = cKDTree(self.start).query(front)[0] if len(self.start) else np.full(len(hid), np.inf)
+        out[hid] = to_cloth < to_hand
+        return out
+
 
 def hand_pixels(camera: PinholeCamera, depth: np.ndarray, cloth_mask: np.ndarray, cloth: np.ndarray,
                 params: HandConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -78,6 +78,11 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         # Why: ring_lift-0, the hand lifting u 0.63-0.74 came to hold u 0.47 and 0.9 by frame 4,
         # the strands at the crossing under the lifted side, and carried them: the tail dragged.
         new = new[cKDTree(rest[held]).query(rest[new])[0] < params.grow_rest]
+    if params.grow_hand_hidden and len(held) and len(new):
+        # Why: ring_lift-0's other strands under the lifted side are hidden by that (seen) cloth,
+        # the hanging part of fold-0's lifted tip by the hand; rest distance cannot tell them
+        # apart (0.23 m against 0.2 m).
+        new = new[~motion.under_cloth(mesh[new], params.hidden_margin or 0.0)]
     held = np.union1d(held, new)
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
     if params.seen_rest is not None and len(held):
