@@ -34,7 +34,7 @@ PARENT = textwrap.dedent(
 
 def _alive(pid: int) -> bool:
     stat = Path(f"/proc/{pid}/stat")
-    if stat.parent.parent.is_dir() and Path("/proc/self").exists():
+    if Path("/proc/self").exists():
         # An exited worker whose new parent (a container's init) does not reap it stays a zombie.
         try:
             return stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"

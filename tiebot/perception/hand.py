@@ -68,16 +68,8 @@ class HandMotion:
         """(N,) whether frame t-1's depth lies more than ``margin`` m in front of each point
         (N, 3): something (the hand, a lifted layer) stood between it and the camera. False
         where that cannot be told (no view, outside the image, no depth)."""
-        out = np.zeros(len(points), bool)
-        if self.camera is None or self.depth is None:
-            return out
-        uv, z = self.camera.project(points)
-        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
-        inside = np.nonzero((c >= 0) & (c < self.camera.width) & (r >= 0) & (r < self.camera.height) & (z > 0))[0]
-        d = np.asarray(self.depth, np.float64)[r[inside], c[inside]]
-        ok = np.isfinite(d) & (d > 0)
-        out[inside[ok]] = d[ok] < z[inside[ok]] - margin
-        return out
+        z, d = self._depth_at(points)
+        return d < z - margin  # NaN where it cannot be told: False
 
     def under_cloth(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(N,) whether what hides each point (N, 3) from frame t-1's camera (depth more than
@@ -85,20 +77,35 @@ class HandMotion:
         the surface point there lies nearer a ``cloth`` point than a hand point. False where
         nothing hides the point or that cannot be told."""
         points = np.asarray(points, np.float64).reshape(-1, 3)
+        z, d = self._depth_at(points)
+        hid = np.nonzero(d < z - margin)[0]
         out = np.zeros(len(points), bool)
-        hid = np.nonzero(self.hidden(points, margin))[0]
         if not len(hid) or not len(self.cloth):
             return out
-        uv, z = self.camera.project(points[hid])
-        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
         eye = self.camera.pose[:3, 3]
         # The surface on the point's ray at the depth read there (depth is along the optical
         # axis, so the ray scales by d / z).
-        front = eye + (points[hid] - eye) * (np.asarray(self.depth, np.float64)[r, c] / z)[:, None]
+        front = eye + (points[hid] - eye) * (d[hid] / z[hid])[:, None]
         to_cloth = cKDTree(self.cloth).query(front)[0]
         to_hand = cKDTree(self.start).query(front)[0] if len(self.start) else np.full(len(hid), np.inf)
         out[hid] = to_cloth < to_hand
         return out
+
+    def _depth_at(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each point's depth along frame t-1's optical axis and the depth image's reading at
+        its pixel, (N,) each, m; the reading is NaN where there is none (no view, outside the
+        image, behind the camera, no depth)."""
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        read = np.full(len(points), np.nan)
+        if self.camera is None or self.depth is None:
+            return np.full(len(points), np.nan), read
+        uv, z = self.camera.project(points)
+        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside = np.nonzero((c >= 0) & (c < self.camera.width) & (r >= 0) & (r < self.camera.height) & (z > 0))[0]
+        d = np.asarray(self.depth, np.float64)[r[inside], c[inside]]
+        ok = np.isfinite(d) & (d > 0)
+        read[inside[ok]] = d[ok]
+        return z, read
 
 
 def hand_pixels(camera: PinholeCamera, depth: np.ndarray, cloth_mask: np.ndarray, cloth: np.ndarray,

@@ -22,8 +22,8 @@ from tiebot.cloth.template import ClothTemplate, make_tie, make_towel
 from tiebot.cloth.topology import count_self_intersections, gauss_code
 from tiebot.config import Config
 from tiebot.io.atomic import write_text
-from tiebot.io.workers import process_pool
 from tiebot.io.recording import Calibration, Frame, RecordingWriter
+from tiebot.io.workers import process_pool
 from tiebot.render.camera import PinholeCamera
 from tiebot.render.rgbd import ClothMesh, Occluder, Renderer
 from tiebot.render.views import caption, contact_sheet, draw_outline, write_png
