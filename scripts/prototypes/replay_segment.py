@@ -237,6 +237,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import os
 from pathlib import Path
 from unittest.mock import patch
 
@@ -264,7 +265,7 @@ def segment_start(key: str, method: str, start: Path | None = None) -> dict:
     from tiebot.io.recording import read_recording
     from tiebot.stages.mesh_sequence import _inputs, _load_mesh, hfm_params
 
-    cfg = load("params.yaml")
+    cfg = load(os.environ.get("TIEBOT_REPLAY_PARAMS", "params.yaml"))  # another params file: e.g. other material settings
     spec = cfg.mesh_sequence.segments[key]
     case_dir = Path("data/mesh") / spec.case
     tpl = load_template(case_dir / "align" / "template.ply")
