@@ -236,8 +236,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import os
+import shutil
 from pathlib import Path
 from unittest.mock import patch
 
