@@ -142,6 +142,24 @@ Variants:
         control's is dropped before the stretch check. knot-4 from the stored start: 0.0551 ->
         0.0551 (the guard still drops the hand at frame 57), with oracle_hand 0.0701 -> 0.0884.
     no_gate_unseen: the method with ``Switches.gate_unseen`` off (the pipeline before 2026-12-17).
+    oracle_keypoints: the detector returns the true keypoint poses of frame t (``--oracle-seen``:
+        only those within 1 cm of a cloud point, the rest NaN): an upper bound for the detector.
+        ``--oracle-kp`` does the same with any other variant. Measured 2026-12-21 (Ours, knot-4,
+        stored start, m): stored 0.0564; gated 0.0503, ``--no-gate`` 0.0497, ``--oracle-seen
+        --no-gate`` 0.0482, with ``--switch use_hand=false`` **0.0286** (docs/real2sim.md, "What
+        limits knot-4").
+    oracle_grasp: the hand term holds the demo's own grasps (the vertices whose true position at
+        t-1 lies within ``--grasp-radius`` of a true hand) and moves them by the true hand's step,
+        every frame; the detector and everything else as the pipeline. knot-4: **0.0302** m;
+        fold-0 0.0618 (stored 0.0339: the topology guard drops the hand's controls at 6 frames).
+        ``--oracle-set`` (with any variant): the demo's grasps moved by the measured hand motion
+        (knot-4 0.0536), and logs the measured step's error against the true hand's.
+    hold_fixed: a hand keeps the cloth it first took (no growth, no letting go of cloth seen
+        again) while it is in view. knot-4 0.0606 m.
+    ``--no-gate`` / ``--no-guard`` / ``--switch NAME=BOOL`` (any variant): the method with
+        ``Switches.gate_keypoints`` off / ``keep_topology`` off / any switch set.
+        ``--kp-over-hand``: a hand control whose target stretches the cloth against a key
+        region's is dropped before the stretch check (knot-4, true poses: 0.0470; detector 0.0558).
     oracle_tip1: after the first frame's fit, the tip (u >= ``--tip-u``) is put where the truth
         has it: does the fold's lag start at frame 1? Measured 2026-12-17 (Ours, fold-0, stored
         start and seeds 1-3 of ``--perturb``): 0.0795 / 0.0855 / 0.1056 / 0.0803 m against
@@ -326,6 +344,14 @@ def main() -> None:
     ap.add_argument("--guard-pairs", action="store_true", help="with any variant: log the new intersecting triangle pairs of each guarded frame (u, held corners of each)")
     ap.add_argument("--vis-tol", type=float, default=0.001, help="visible_vertices: m; a face this much nearer the camera than a vertex hides it")
     ap.add_argument("--fill-gap", type=int, default=0, help="hand_rows: also fill rows between held rows this many apart, and to an end this near")
+    ap.add_argument("--no-gate", action="store_true", help="with any variant: the method with Switches.gate_keypoints off (keypoints also where matches take their region)")
+    ap.add_argument("--no-guard", action="store_true", help="with any variant: the method with Switches.keep_topology off (no topology guard)")
+    ap.add_argument("--switch", action="append", default=[], metavar="NAME=BOOL", help="with any variant: set one of the method's hfm.Switches, e.g. use_hand=false")
+    ap.add_argument("--kp-over-hand", action="store_true", help="with any variant: a hand control whose target stretches the cloth against a key region's is dropped (the key region wins)")
+    ap.add_argument("--grasp-radius", type=float, default=0.03, help="oracle_grasp: m from a true hand at which a vertex's true position is held")
+    ap.add_argument("--oracle-kp", action="store_true", help="with any variant: as variant oracle_keypoints")
+    ap.add_argument("--oracle-set", action="store_true", help="with any variant: the hand holds the demo's own grasp (as oracle_grasp), moved by the measured hand motion")
+    ap.add_argument("--oracle-seen", action="store_true", help="oracle_keypoints: only the keypoints the cloud sees (within 1 cm), the others NaN")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
     fs = {"frame": None, "drops": [], "side_pulls": []}  # free_space: the frame being fitted, and what it dropped
@@ -582,7 +608,7 @@ def main() -> None:
             return step_rb(sim, tpl, previous, matches, kp, switches, params, cloud, samples, cloud_drop, hand)
 
         hfm.hfm_step = hfm_step
-    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand", "oracle_hidden"):
+    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand", "oracle_hidden", "oracle_keypoints", "oracle_grasp", "hold_fixed"):
         pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
         guard = hfm._guard
@@ -964,6 +990,52 @@ def main() -> None:
 
         hfm.hfm_step = hfm_step
 
+    if a.no_gate:
+        from dataclasses import replace as _replace_gate
+
+        hfm.METHODS[a.method] = _replace_gate(hfm.METHODS[a.method], gate_keypoints=False)
+    if a.no_guard:
+        from dataclasses import replace as _replace_guard
+
+        hfm.METHODS[a.method] = _replace_guard(hfm.METHODS[a.method], keep_topology=False)
+    if a.kp_over_hand:
+        inext_kh = hfm._inextensible
+
+        def _inextensible(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop=(), voters=None):
+            """A hand control (a non-voter of the first ``checked``) whose target stretches the cloth
+            against a key region's is dropped before the check: the key region wins."""
+            verts = np.asarray(verts, np.int64)
+            targets = np.reshape(np.asarray(targets, np.float64), (-1, 3))
+            pre = np.ones(len(verts), bool)
+            if regions and voters is not None and params_.max_strain is not None:
+                keys = np.array([np.intersect1d(r, tpl_.keypoints)[0] for r in regions], np.int64)
+                kt = np.reshape([g.position for g in goals], (-1, 3))
+                handc = np.nonzero(~np.asarray(voters, bool))[0]
+                if len(handc):
+                    ex = hfm.stretch_excess(tpl_.vertices[verts[handc]], targets[handc], tpl_.vertices[keys], kt,
+                                            params_.max_strain, params_.strain_tol)
+                    pre[handc[(ex > 0).any(axis=1)]] = False
+                    fs.setdefault("kh", []).append((fs["frame"].index, int((~pre).sum()), len(handc)))
+            idx = np.nonzero(pre)[0]
+            n_checked = int(pre[:checked].sum())
+            vt = None if voters is None else np.asarray(voters, bool)[pre[:checked]]
+            out = inext_kh(tpl_, prev_, regions, centres, goals, verts[idx], targets[idx], n_checked, params_, cloud_drop, vt)
+            keep = np.zeros(len(verts), bool)
+            keep[idx] = out[5]
+            v_out = verts.copy()
+            v_out[idx] = out[3]
+            t_out = targets.copy()
+            t_out[idx] = out[4]
+            return (*out[:3], v_out, t_out, keep)
+
+        hfm._inextensible = _inextensible
+    for kv in a.switch:  # e.g. use_hand=false
+        from dataclasses import replace as _replace_switch
+
+        import yaml
+
+        key, value = kv.split("=", 1)
+        hfm.METHODS[a.method] = _replace_switch(hfm.METHODS[a.method], **{key: bool(yaml.safe_load(value))})
     log = logger(a.log)
     st = segment_start(a.key, a.method, a.start)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
@@ -992,6 +1064,22 @@ def main() -> None:
 
         def detect(points, colours, hand_points=None):
             return det.predict(points, colours, hand=hand_points)[0].poses
+
+        if a.variant == "oracle_keypoints" or a.oracle_kp:  # the true poses of t: an upper bound for the detector
+            from tiebot.eval.keypoints import true_keypoint_poses
+            from tiebot.stages.keypoint_table import visible_keypoints
+
+            kp_uv = st["tpl"].uv[st["tpl"].keypoints]
+
+            def detect(points, colours, hand_points=None):
+                t = fs["frame"].index
+                poses = true_keypoint_poses(ttpl, truth.frames[t].mesh_gt[0], kp_uv)
+                if a.oracle_seen:  # as a perfect detector on the cloud could: the hidden ones unknown
+                    seen = visible_keypoints(np.asarray(points, np.float64), poses)
+                    poses = poses.copy()
+                    poses[~seen] = np.nan
+                    fs.setdefault("drops", []).append((t, np.nonzero(~seen)[0].tolist()))
+                return poses
 
     from tiebot.render.camera import frame_camera
 
@@ -1085,6 +1173,79 @@ def main() -> None:
             return _replace_hand(f, hand=OracleHand(m.start, end, m.cloth, m.camera, m.depth, label=lab))
 
         frames = [oracle_hand(f) for f in frames]
+
+    if a.variant == "oracle_grasp":  # the demo's own grasps: what a perfect grasp inference could give
+        from dataclasses import replace as _replace_grasp
+
+        true_hands = json.loads(truth.metadata["tiebot"]["hands"])
+
+        def oracle_grasp(mesh, motion, held, params_, rest=None):
+            """Held: the vertices whose true position at t-1 lies within ``--grasp-radius`` of a true
+            hand that holds at t-1 and t; each moves by that hand's true step."""
+            t = fs["frame"].index
+            h0 = np.asarray(true_hands[t - 1], np.float64).reshape(-1, 3)
+            h1 = np.asarray(true_hands[t], np.float64).reshape(-1, 3)
+            if not len(h0) or len(h1) != len(h0):
+                fs.setdefault("drops", []).append((t, 0))
+                return np.zeros(0, np.int64), np.zeros((0, 3))
+            true_prev = transfer(ttpl.uv, ttpl.faces, truth.frames[t - 1].mesh_gt[0], tpl.uv)
+            d = np.linalg.norm(true_prev[:, None] - h0[None], axis=2)
+            owner = np.argmin(d, axis=1)
+            hv = np.nonzero(d.min(axis=1) < a.grasp_radius)[0]
+            fs.setdefault("drops", []).append((t, len(hv)))
+            return hv, mesh[hv] + (h1 - h0)[owner[hv]]
+
+        hfm.hand_grasp = oracle_grasp
+        # every frame runs the hand term, also where the cloud shows no hand
+        frames = [f if f.hand is not None else _replace_grasp(f, hand=object()) for f in frames]
+
+    if a.variant == "hold_fixed" or a.oracle_set:
+        # hold_fixed: a hand keeps what it first took (no growth, no letting go of cloth seen
+        # again) until it leaves the view; --oracle-set: the held set is the demo's own grasp
+        # (as oracle_grasp), moved by the hand's measured motion
+        from scipy.spatial import cKDTree as _Tree
+
+        from tiebot.real2sim import hand_hold as _hh
+
+        true_hands_f = json.loads(truth.metadata["tiebot"]["hands"])
+        first_grasp = _hh.hand_grasp
+
+        def fixed_grasp(mesh, motion, held, params_, rest=None):
+            if not motion.seen:
+                return np.zeros(0, np.int64), np.zeros((0, 3))
+            held = np.asarray(held, np.int64)
+            if a.oracle_set:
+                t = fs["frame"].index
+                h0 = np.asarray(true_hands_f[t - 1], np.float64).reshape(-1, 3)
+                true_prev = transfer(ttpl.uv, ttpl.faces, truth.frames[t - 1].mesh_gt[0], tpl.uv)
+                held = (np.nonzero(np.linalg.norm(true_prev[:, None] - h0[None], axis=2).min(axis=1) < a.grasp_radius)[0]
+                        if len(h0) else np.zeros(0, np.int64))
+            elif not len(held):
+                return first_grasp(mesh, motion, held, params_, rest)
+            if not len(held):
+                return held, np.zeros((0, 3))
+            hand = _Tree(motion.start)
+            step = motion.end - motion.start
+            label = motion.hands(params_.hand_gap, params_.min_points)
+            owner = label[hand.query(mesh[held])[1]]
+            disp = np.zeros((len(held), 3))
+            for c in np.unique(owner):
+                disp[owner == c] = step[label == c].mean(axis=0)
+            if params_.motion == "local":  # as hand_grasp's: the median step of the hand points near each
+                near_pts = hand.query_ball_point(mesh[held], params_.motion_radius)
+                disp = np.stack([np.median(step[i], axis=0) if len(i) else np.median(step, axis=0) for i in near_pts])
+            note = ()
+            if a.oracle_set:  # the measured step against the true hand's, per held vertex
+                h1 = np.asarray(true_hands_f[t], np.float64).reshape(-1, 3)
+                if len(h1) == len(h0):
+                    own = np.argmin(np.linalg.norm(true_prev[held][:, None] - h0[None], axis=2), axis=1)
+                    err = np.linalg.norm(disp - (h1 - h0)[own], axis=1)
+                    note = (round(float(np.linalg.norm(h1 - h0, axis=1).max()), 3), round(float(err.mean()), 3),
+                            round(float(err.max()), 3), len(np.unique(label[label >= 0])) if label is not None else None)
+            fs.setdefault("fixed", []).append((fs["frame"].index, len(held), *note))
+            return held, mesh[held] + disp
+
+        hfm.hand_grasp = fixed_grasp
 
     atlas = None
     if a.variant == "model_flow":
@@ -1196,6 +1357,12 @@ def main() -> None:
         log(f"RESULT regions_back (frame, keypoints whose regions the stretch check dropped, refitted without): {fs.get('drops', [])}")
     if a.hand_wins:
         log(f"RESULT hand_wins (frame, matches dropped for the hand) where any: {[x for x in fs.get('hand_wins', []) if x[1]]}")
+    if fs.get("fixed"):
+        log(f"RESULT fixed hold (frame, held): {fs['fixed']}")
+    if a.variant == "oracle_grasp":
+        log(f"RESULT oracle_grasp (frame, held): {fs.get('drops', [])}")
+    if a.kp_over_hand:
+        log(f"RESULT kp_over_hand (frame, hand controls dropped for key regions, hand controls): {fs.get('kh', [])}")
     if a.variant == "oracle_hidden":
         log(f"RESULT oracle_hidden (frame, true hand given grid points): {fs.get('added', [])}")
     if a.variant in ("oracle_hand", "oracle_hidden"):
