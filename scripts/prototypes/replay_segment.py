@@ -154,6 +154,9 @@ Variants:
         fold-0 0.0618 (stored 0.0339: the topology guard drops the hand's controls at 6 frames).
         ``--oracle-set`` (with any variant): the demo's grasps moved by the measured hand motion
         (knot-4 0.0536), and logs the measured step's error against the true hand's.
+        ``--oracle-grasp`` does oracle_grasp with any other variant (``oracle_matches``: the knot
+        chained 0.0174 m); ``--grasp-absolute`` takes the held cloth to its true place at t
+        instead of moving it by the step (knot-4 with oracle matches 0.0308 -> 0.0217).
     hold_fixed: a hand keeps the cloth it first took (no growth, no letting go of cloth seen
         again) while it is in view. knot-4 0.0606 m.
     ``--no-gate`` / ``--no-guard`` / ``--switch NAME=BOOL`` (any variant): the method with
@@ -349,6 +352,8 @@ def main() -> None:
     ap.add_argument("--switch", action="append", default=[], metavar="NAME=BOOL", help="with any variant: set one of the method's hfm.Switches, e.g. use_hand=false")
     ap.add_argument("--kp-over-hand", action="store_true", help="with any variant: a hand control whose target stretches the cloth against a key region's is dropped (the key region wins)")
     ap.add_argument("--grasp-radius", type=float, default=0.03, help="oracle_grasp: m from a true hand at which a vertex's true position is held")
+    ap.add_argument("--grasp-absolute", action="store_true", help="oracle_grasp: the held vertices' targets are their true positions at t (not Y_{t-1} + the true step)")
+    ap.add_argument("--oracle-grasp", action="store_true", help="with any variant: as variant oracle_grasp")
     ap.add_argument("--oracle-kp", action="store_true", help="with any variant: as variant oracle_keypoints")
     ap.add_argument("--oracle-set", action="store_true", help="with any variant: the hand holds the demo's own grasp (as oracle_grasp), moved by the measured hand motion")
     ap.add_argument("--oracle-seen", action="store_true", help="oracle_keypoints: only the keypoints the cloud sees (within 1 cm), the others NaN")
@@ -1174,7 +1179,7 @@ def main() -> None:
 
         frames = [oracle_hand(f) for f in frames]
 
-    if a.variant == "oracle_grasp":  # the demo's own grasps: what a perfect grasp inference could give
+    if a.variant == "oracle_grasp" or a.oracle_grasp:  # the demo's own grasps: what a perfect grasp inference could give
         from dataclasses import replace as _replace_grasp
 
         true_hands = json.loads(truth.metadata["tiebot"]["hands"])
@@ -1186,13 +1191,15 @@ def main() -> None:
             h0 = np.asarray(true_hands[t - 1], np.float64).reshape(-1, 3)
             h1 = np.asarray(true_hands[t], np.float64).reshape(-1, 3)
             if not len(h0) or len(h1) != len(h0):
-                fs.setdefault("drops", []).append((t, 0))
+                fs.setdefault("grasp", []).append((t, 0))
                 return np.zeros(0, np.int64), np.zeros((0, 3))
             true_prev = transfer(ttpl.uv, ttpl.faces, truth.frames[t - 1].mesh_gt[0], tpl.uv)
             d = np.linalg.norm(true_prev[:, None] - h0[None], axis=2)
             owner = np.argmin(d, axis=1)
             hv = np.nonzero(d.min(axis=1) < a.grasp_radius)[0]
-            fs.setdefault("drops", []).append((t, len(hv)))
+            fs.setdefault("grasp", []).append((t, len(hv)))
+            if a.grasp_absolute:  # the held cloth where the truth has it at t, not moved by the step
+                return hv, transfer(ttpl.uv, ttpl.faces, truth.frames[t].mesh_gt[0], tpl.uv[hv])
             return hv, mesh[hv] + (h1 - h0)[owner[hv]]
 
         hfm.hand_grasp = oracle_grasp
@@ -1359,8 +1366,8 @@ def main() -> None:
         log(f"RESULT hand_wins (frame, matches dropped for the hand) where any: {[x for x in fs.get('hand_wins', []) if x[1]]}")
     if fs.get("fixed"):
         log(f"RESULT fixed hold (frame, held): {fs['fixed']}")
-    if a.variant == "oracle_grasp":
-        log(f"RESULT oracle_grasp (frame, held): {fs.get('drops', [])}")
+    if a.variant == "oracle_grasp" or a.oracle_grasp:
+        log(f"RESULT oracle_grasp (frame, held): {fs.get('grasp', [])}")
     if a.kp_over_hand:
         log(f"RESULT kp_over_hand (frame, hand controls dropped for key regions, hand controls): {fs.get('kh', [])}")
     if a.variant == "oracle_hidden":
