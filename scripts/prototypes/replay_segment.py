@@ -371,33 +371,46 @@ def main() -> None:
     from tiebot.config import load as load_cfg
     from tiebot.real2sim import hfm
 
-    if a.hand_wins:
-        inext_hw = hfm._inextensible
+    def drop_before_check(losers, log_key):
+        """Patch ``hfm._inextensible``: the controls ``losers(tpl, regions, goals, verts, targets,
+        voters)`` names (indices among the first ``checked``) are dropped before the greedy
+        stretch check, which then runs on the rest; the output is re-expanded to the input."""
+        inext = hfm._inextensible
 
-        def _inextensible_hw(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop=(), voters=None):
-            """Matches lose to the hand before the greedy check: a carried part's neighbours lag
-            (the flow loses fast cloth), and the check dropped the hand's controls against them
-            (knot-4 frame 57: 3 of 33 held, the tip folded at u 0.93-0.96)."""
+        def _inextensible(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop=(), voters=None):
             verts = np.asarray(verts, np.int64)
             targets = np.reshape(np.asarray(targets, np.float64), (-1, 3))
-            if voters is None or np.all(voters) or not np.any(voters):
-                return inext_hw(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop, voters)
-            v = np.nonzero(voters)[0]
-            h = np.nonzero(~np.asarray(voters, bool))[0]
-            ex = hfm.stretch_excess(tpl_.vertices[verts[v]], targets[v], tpl_.vertices[verts[h]], targets[h],
-                                    params_.max_strain, params_.strain_tol)
-            lose = v[(ex > 0).any(axis=1)]
-            fs.setdefault("hand_wins", []).append((fs["frame"].index if fs["frame"] is not None else -1, len(lose)))
+            lose = np.zeros(0, np.int64)
+            if voters is not None and params_.max_strain is not None:
+                lose = np.asarray(losers(tpl_, params_, regions, goals, verts, targets, np.asarray(voters, bool)), np.int64)
+                fs.setdefault(log_key, []).append((fs["frame"].index if fs["frame"] is not None else -1, len(lose),
+                                                   int((~np.asarray(voters, bool)).sum())))
             if not len(lose):
-                return inext_hw(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop, voters)
+                return inext(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop, voters)
             stay = np.setdiff1d(np.arange(len(verts)), lose)
-            out = inext_hw(tpl_, prev_, regions, centres, goals, verts[stay], targets[stay], checked - len(lose), params_,
-                           cloud_drop, np.asarray(voters, bool)[np.setdiff1d(np.arange(checked), lose)])
+            out = inext(tpl_, prev_, regions, centres, goals, verts[stay], targets[stay], checked - len(lose), params_,
+                        cloud_drop, np.asarray(voters, bool)[np.setdiff1d(np.arange(checked), lose)])
             verts_out, keep = verts.copy(), np.zeros(len(verts), bool)
             verts_out[stay], keep[stay] = out[3], out[5]
             return out[0], out[1], out[2], verts_out, targets, keep
 
-        hfm._inextensible = _inextensible_hw
+        hfm._inextensible = _inextensible
+
+    def stretching(rest_a, targets_a, rest_b, targets_b, params_):
+        """(A,) which of ``a`` stretch the cloth against any of ``b``."""
+        if not len(rest_a) or not len(rest_b):
+            return np.zeros(len(rest_a), bool)
+        return (hfm.stretch_excess(rest_a, targets_a, rest_b, targets_b, params_.max_strain, params_.strain_tol) > 0).any(axis=1)
+
+    if a.hand_wins:
+        def matches_lose(tpl_, params_, regions, goals, verts, targets, voters):
+            """Matches lose to the hand before the greedy check: a carried part's neighbours lag
+            (the flow loses fast cloth), and the check dropped the hand's controls against them
+            (knot-4 frame 57: 3 of 33 held, the tip folded at u 0.93-0.96)."""
+            v, h = np.nonzero(voters)[0], np.nonzero(~voters)[0]
+            return v[stretching(tpl_.vertices[verts[v]], targets[v], tpl_.vertices[verts[h]], targets[h], params_)]
+
+        drop_before_check(matches_lose, "hand_wins")
     if a.variant == "guard_keeps_hand":
         step = hfm.hfm_step
 
@@ -995,52 +1008,29 @@ def main() -> None:
 
         hfm.hfm_step = hfm_step
 
+    switches = dict(kv.split("=", 1) for kv in a.switch)  # e.g. use_hand=false
     if a.no_gate:
-        from dataclasses import replace as _replace_gate
-
-        hfm.METHODS[a.method] = _replace_gate(hfm.METHODS[a.method], gate_keypoints=False)
+        switches["gate_keypoints"] = "false"
     if a.no_guard:
-        from dataclasses import replace as _replace_guard
-
-        hfm.METHODS[a.method] = _replace_guard(hfm.METHODS[a.method], keep_topology=False)
-    if a.kp_over_hand:
-        inext_kh = hfm._inextensible
-
-        def _inextensible(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop=(), voters=None):
-            """A hand control (a non-voter of the first ``checked``) whose target stretches the cloth
-            against a key region's is dropped before the check: the key region wins."""
-            verts = np.asarray(verts, np.int64)
-            targets = np.reshape(np.asarray(targets, np.float64), (-1, 3))
-            pre = np.ones(len(verts), bool)
-            if regions and voters is not None and params_.max_strain is not None:
-                keys = np.array([np.intersect1d(r, tpl_.keypoints)[0] for r in regions], np.int64)
-                kt = np.reshape([g.position for g in goals], (-1, 3))
-                handc = np.nonzero(~np.asarray(voters, bool))[0]
-                if len(handc):
-                    ex = hfm.stretch_excess(tpl_.vertices[verts[handc]], targets[handc], tpl_.vertices[keys], kt,
-                                            params_.max_strain, params_.strain_tol)
-                    pre[handc[(ex > 0).any(axis=1)]] = False
-                    fs.setdefault("kh", []).append((fs["frame"].index, int((~pre).sum()), len(handc)))
-            idx = np.nonzero(pre)[0]
-            n_checked = int(pre[:checked].sum())
-            vt = None if voters is None else np.asarray(voters, bool)[pre[:checked]]
-            out = inext_kh(tpl_, prev_, regions, centres, goals, verts[idx], targets[idx], n_checked, params_, cloud_drop, vt)
-            keep = np.zeros(len(verts), bool)
-            keep[idx] = out[5]
-            v_out = verts.copy()
-            v_out[idx] = out[3]
-            t_out = targets.copy()
-            t_out[idx] = out[4]
-            return (*out[:3], v_out, t_out, keep)
-
-        hfm._inextensible = _inextensible
-    for kv in a.switch:  # e.g. use_hand=false
-        from dataclasses import replace as _replace_switch
+        switches["keep_topology"] = "false"
+    if switches:
+        from dataclasses import replace as _replace_switches
 
         import yaml
 
-        key, value = kv.split("=", 1)
-        hfm.METHODS[a.method] = _replace_switch(hfm.METHODS[a.method], **{key: bool(yaml.safe_load(value))})
+        hfm.METHODS[a.method] = _replace_switches(hfm.METHODS[a.method], **{k: bool(yaml.safe_load(v)) for k, v in switches.items()})
+    if a.kp_over_hand:
+        def hand_loses(tpl_, params_, regions, goals, verts, targets, voters):
+            """A hand control (a non-voter) whose target stretches the cloth against a key
+            region's is dropped before the check: the key region wins."""
+            if not regions:
+                return np.zeros(0, np.int64)
+            keys = np.array([np.intersect1d(r, tpl_.keypoints)[0] for r in regions], np.int64)
+            h = np.nonzero(~voters)[0]
+            return h[stretching(tpl_.vertices[verts[h]], targets[h], tpl_.vertices[keys],
+                                np.reshape([g.position for g in goals], (-1, 3)), params_)]
+
+        drop_before_check(hand_loses, "kh")
     log = logger(a.log)
     st = segment_start(a.key, a.method, a.start)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
@@ -1103,6 +1093,7 @@ def main() -> None:
         out[inside[ok]] = d[ok] > z[inside[ok]] + a.margin
         return out
 
+    true_hands = json.loads(truth.metadata["tiebot"]["hands"])  # per frame, the demo's hand positions (H, 3)
     if a.variant == "oracle_matches":
         from dataclasses import replace
 
@@ -1144,8 +1135,6 @@ def main() -> None:
             def hands(self, gap, min_points=1):
                 return self.label
 
-        true_hands = json.loads(truth.metadata["tiebot"]["hands"])
-
         # oracle_hidden: a true hand the flow keeps fewer than --hidden-points points of (within
         # 8 cm) gets a 3 x 3 x 3 grid of points (2 cm apart) standing on its grasp, moved by its
         # true step: what a motion prior could at best give for a hand behind an arm.
@@ -1179,28 +1168,33 @@ def main() -> None:
 
         frames = [oracle_hand(f) for f in frames]
 
+    def true_grasp(t):
+        """The demo's grasps between t-1 and t: (vertices whose true position at t-1 lies within
+        ``--grasp-radius`` of a true hand, the hand nearest each, true hands at t-1, at t)."""
+        h0 = np.asarray(true_hands[t - 1], np.float64).reshape(-1, 3)
+        h1 = np.asarray(true_hands[t], np.float64).reshape(-1, 3)
+        if not len(h0):
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), h0, h1
+        d = np.linalg.norm(transfer(ttpl.uv, ttpl.faces, truth.frames[t - 1].mesh_gt[0], tpl.uv)[:, None] - h0[None], axis=2)
+        hv = np.nonzero(d.min(axis=1) < a.grasp_radius)[0]
+        return hv, np.argmin(d[hv], axis=1), h0, h1
+
     if a.variant == "oracle_grasp" or a.oracle_grasp:  # the demo's own grasps: what a perfect grasp inference could give
         from dataclasses import replace as _replace_grasp
 
-        true_hands = json.loads(truth.metadata["tiebot"]["hands"])
-
         def oracle_grasp(mesh, motion, held, params_, rest=None):
-            """Held: the vertices whose true position at t-1 lies within ``--grasp-radius`` of a true
-            hand that holds at t-1 and t; each moves by that hand's true step."""
+            """Held: :func:`true_grasp`'s vertices, where a true hand holds at t-1 and t; each
+            moves by its hand's true step (``--grasp-absolute``: to its true place at t)."""
             t = fs["frame"].index
-            h0 = np.asarray(true_hands[t - 1], np.float64).reshape(-1, 3)
-            h1 = np.asarray(true_hands[t], np.float64).reshape(-1, 3)
+            hv, owner, h0, h1 = true_grasp(t)
             if not len(h0) or len(h1) != len(h0):
-                fs.setdefault("grasp", []).append((t, 0))
-                return np.zeros(0, np.int64), np.zeros((0, 3))
-            true_prev = transfer(ttpl.uv, ttpl.faces, truth.frames[t - 1].mesh_gt[0], tpl.uv)
-            d = np.linalg.norm(true_prev[:, None] - h0[None], axis=2)
-            owner = np.argmin(d, axis=1)
-            hv = np.nonzero(d.min(axis=1) < a.grasp_radius)[0]
+                hv = np.zeros(0, np.int64)
             fs.setdefault("grasp", []).append((t, len(hv)))
+            if not len(hv):
+                return hv, np.zeros((0, 3))
             if a.grasp_absolute:  # the held cloth where the truth has it at t, not moved by the step
                 return hv, transfer(ttpl.uv, ttpl.faces, truth.frames[t].mesh_gt[0], tpl.uv[hv])
-            return hv, mesh[hv] + (h1 - h0)[owner[hv]]
+            return hv, mesh[hv] + (h1 - h0)[owner]
 
         hfm.hand_grasp = oracle_grasp
         # every frame runs the hand term, also where the cloud shows no hand
@@ -1210,47 +1204,27 @@ def main() -> None:
         # hold_fixed: a hand keeps what it first took (no growth, no letting go of cloth seen
         # again) until it leaves the view; --oracle-set: the held set is the demo's own grasp
         # (as oracle_grasp), moved by the hand's measured motion
-        from scipy.spatial import cKDTree as _Tree
-
-        from tiebot.real2sim import hand_hold as _hh
-
-        true_hands_f = json.loads(truth.metadata["tiebot"]["hands"])
-        first_grasp = _hh.hand_grasp
+        from tiebot.real2sim.hand_hold import hand_grasp as first_grasp
+        from tiebot.real2sim.hand_hold import held_targets
 
         def fixed_grasp(mesh, motion, held, params_, rest=None):
             if not motion.seen:
                 return np.zeros(0, np.int64), np.zeros((0, 3))
             held = np.asarray(held, np.int64)
+            note = ()
             if a.oracle_set:
-                t = fs["frame"].index
-                h0 = np.asarray(true_hands_f[t - 1], np.float64).reshape(-1, 3)
-                true_prev = transfer(ttpl.uv, ttpl.faces, truth.frames[t - 1].mesh_gt[0], tpl.uv)
-                held = (np.nonzero(np.linalg.norm(true_prev[:, None] - h0[None], axis=2).min(axis=1) < a.grasp_radius)[0]
-                        if len(h0) else np.zeros(0, np.int64))
+                held, owner, h0, h1 = true_grasp(fs["frame"].index)
             elif not len(held):
                 return first_grasp(mesh, motion, held, params_, rest)
             if not len(held):
                 return held, np.zeros((0, 3))
-            hand = _Tree(motion.start)
-            step = motion.end - motion.start
-            label = motion.hands(params_.hand_gap, params_.min_points)
-            owner = label[hand.query(mesh[held])[1]]
-            disp = np.zeros((len(held), 3))
-            for c in np.unique(owner):
-                disp[owner == c] = step[label == c].mean(axis=0)
-            if params_.motion == "local":  # as hand_grasp's: the median step of the hand points near each
-                near_pts = hand.query_ball_point(mesh[held], params_.motion_radius)
-                disp = np.stack([np.median(step[i], axis=0) if len(i) else np.median(step, axis=0) for i in near_pts])
-            note = ()
-            if a.oracle_set:  # the measured step against the true hand's, per held vertex
-                h1 = np.asarray(true_hands_f[t], np.float64).reshape(-1, 3)
-                if len(h1) == len(h0):
-                    own = np.argmin(np.linalg.norm(true_prev[held][:, None] - h0[None], axis=2), axis=1)
-                    err = np.linalg.norm(disp - (h1 - h0)[own], axis=1)
-                    note = (round(float(np.linalg.norm(h1 - h0, axis=1).max()), 3), round(float(err.mean()), 3),
-                            round(float(err.max()), 3), len(np.unique(label[label >= 0])) if label is not None else None)
+            targets = held_targets(mesh, motion, held, params_)
+            if a.oracle_set and len(h1) == len(h0):  # the measured step against the true hand's, per held vertex
+                err = np.linalg.norm(targets - mesh[held] - (h1 - h0)[owner], axis=1)
+                note = (round(float(np.linalg.norm(h1 - h0, axis=1).max()), 3), round(float(err.mean()), 3),
+                        round(float(err.max()), 3), len(np.unique(motion.hands(params_.hand_gap, params_.min_points))))
             fs.setdefault("fixed", []).append((fs["frame"].index, len(held), *note))
-            return held, mesh[held] + disp
+            return held, targets
 
         hfm.hand_grasp = fixed_grasp
 

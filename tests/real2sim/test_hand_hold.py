@@ -22,13 +22,17 @@ def cloud_of(tpl, positions, n=3000, seed=0):
     return surface_points(positions, tpl.faces, surface_samples(tpl, n, seed))
 
 
+def hidden_tip(tpl, rest):
+    """``(tip mask, full cloud, cloud without the tip, hand points 2 cm over the tip)``."""
+    tip = tpl.uv[:, 0] > 0.95
+    cloud = cloud_of(tpl, rest)
+    return tip, cloud, cloud[~tip[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)], rest[tip] + [0.0, 0.0, 0.02]
+
+
 def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
     cfg, tpl, _, rest = world
     hp = HFMParams().hand
-    tip = tpl.uv[:, 0] > 0.95
-    cloud = cloud_of(tpl, rest)
-    cloud_hidden = cloud[~tip[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
-    hand0 = rest[tip] + [0.0, 0.0, 0.02]
+    tip, cloud, cloud_hidden, hand0 = hidden_tip(tpl, rest)
     lift = [0.0, 0.0, 0.04]
     held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud_hidden), [], hp)
     assert set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0]) and tip[held].sum() >= tip.sum() - 1
@@ -179,3 +183,20 @@ def test_grow_rest_keeps_another_strand_under_the_hand_out_of_its_hold(world):
     assert set(hand_grasp(mesh, motion, [], on, rest)[0]) == set(np.nonzero(hidden)[0])
     with pytest.raises(ValueError, match="grow_rest"):
         hand_grasp(mesh, motion, held_tip, on)
+
+
+def test_held_targets_moves_a_given_set_as_hand_grasp_does(world):
+    """``held_targets`` moves any given set, seen or not, by its hand's motion: the same targets
+    ``hand_grasp`` gives the cloth it holds itself."""
+    from tiebot.real2sim.hand_hold import held_targets
+
+    _, tpl, _, rest = world
+    hp = HFMParams().hand
+    tip, _, hidden, hand0 = hidden_tip(tpl, rest)
+    lift = np.array([0.01, 0.0, 0.04])
+    motion = HandMotion(hand0, hand0 + lift, hidden)
+    held, targets = hand_grasp(rest, motion, [], hp)
+    np.testing.assert_allclose(held_targets(rest, motion, held, hp), targets, atol=1e-12)
+    # A set the hand would not take (seen cloth beside the tip) moves with it all the same.
+    beside = np.nonzero((tpl.uv[:, 0] > 0.9) & ~tip)[0]
+    np.testing.assert_allclose(held_targets(rest, motion, beside, hp) - rest[beside], np.tile(lift, (len(beside), 1)), atol=1e-12)

@@ -92,6 +92,23 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         held = np.r_[held, seen[cKDTree(rest[held]).query(rest[seen])[0] < params.seen_rest]].astype(np.int64)
     if not len(held):
         return held, np.zeros((0, 3))
+    return held, held_targets(mesh, motion, held, params, hand)
+
+
+def held_targets(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: HandParams,
+                 tree: cKDTree | None = None) -> np.ndarray:
+    """(H, 3) targets for frame t of the ``held`` vertices of ``mesh`` (Y_{t-1}), m: each moved
+    by its hand's motion (``params.motion``, as :func:`hand_grasp` describes).
+
+    Args:
+        mesh: Y_{t-1} (V, 3).
+        motion: the hand from t-1 to t, in view (``motion.seen``).
+        held: vertex indices (H,), at least one.
+        params: ``motion``, ``hand_gap``, ``min_points``, ``motion_radius``.
+        tree: a KD-tree of ``motion.start`` to reuse (one is built otherwise).
+    """
+    held = np.asarray(held, np.int64)
+    hand = cKDTree(motion.start) if tree is None else tree
     step = motion.end - motion.start
     if params.motion == "hand":
         # One motion per hand: per-vertex medians differ across a hand (fingers, palm and arm
@@ -102,8 +119,8 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         disp = np.zeros((len(held), 3))
         for c in np.unique(owner):
             disp[owner == c] = step[label == c].mean(axis=0)
-        return held, mesh[held] + disp
+        return mesh[held] + disp
     fallback = np.median(step, axis=0)
     near = hand.query_ball_point(mesh[held], params.motion_radius)
     disp = np.stack([np.median(step[i], axis=0) if len(i) else fallback for i in near])
-    return held, mesh[held] + disp
+    return mesh[held] + disp
