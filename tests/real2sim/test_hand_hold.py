@@ -200,3 +200,50 @@ def test_held_targets_moves_a_given_set_as_hand_grasp_does(world):
     # A set the hand would not take (seen cloth beside the tip) moves with it all the same.
     beside = np.nonzero((tpl.uv[:, 0] > 0.9) & ~tip)[0]
     np.testing.assert_allclose(held_targets(rest, motion, beside, hp) - rest[beside], np.tile(lift, (len(beside), 1)), atol=1e-12)
+
+
+def test_grow_hand_hidden_leaves_a_strand_under_seen_cloth_out_of_the_hold(world):
+    """The hand holds the hidden tip. The next rows (u 0.925-0.95) are hidden by the hand (frame
+    t-1's depth reads it 2 cm above them); a row of another part of the tie (u 0.3), laid beside
+    the tip, is hidden by a lifted layer of seen cloth (5 cm above it, its points in the cloud)
+    over the hand's fingers. Both lie within ``hold_radius`` of a hand point. With ``grow_hand_hidden`` the hand takes
+    the rows it hides and leaves the strand the seen layer hides; without, it takes both."""
+    from tiebot.render.camera import PinholeCamera, look_at
+
+    _, tpl, _, rest = world
+    u = np.round(tpl.uv[:, 0], 3)
+    tip, nxt = u > 0.95, (u > 0.925) & (u <= 0.95)
+    far = np.isclose(u, 0.308) & (np.abs(rest[:, 1]) < np.abs(rest[tip, 1]).max() + 0.005)  # the part of the row within the hand's reach
+    assert far.sum() >= 2 and nxt.sum() >= 2
+    mesh = rest.copy()
+    mesh[far] = mesh[far] * [0.0, 1.0, 1.0] + [rest[:, 0].max() + 0.02, 0.0, 0.0]
+    hidden = tip | nxt | far
+    cloth = cloud_of(tpl, rest)[~hidden[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)]
+
+    def patch(points, pad, height):
+        """A 1 mm grid over the x-y box of ``points`` (padded by ``pad`` m) at ``height`` m."""
+        lo, hi = points[:, :2].min(axis=0) - pad, points[:, :2].max(axis=0) + pad
+        g = np.stack(np.meshgrid(np.arange(lo[0], hi[0], 0.001), np.arange(lo[1], hi[1], 0.001)), -1).reshape(-1, 2)
+        return np.c_[g, np.full(len(g), height)]
+
+    hand_top = patch(mesh[tip | nxt], 0.0, rest[:, 2].mean() + 0.02)
+    layer = patch(mesh[far], 0.005, 0.05)
+    centre = mesh[tip | far].mean(axis=0)
+    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
+                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
+    depth = np.full((120, 160), 1.0 - rest[:, 2].mean(), np.float32)  # the table's cloth, nothing in front
+    for surface in (hand_top, layer):  # paint what stands in front (a z-buffer of both patches)
+        uv, z = cam.project(surface)
+        c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        ok = (c >= 0) & (c < 160) & (r >= 0) & (r < 120)
+        np.minimum.at(depth, (r[ok], c[ok]), z[ok].astype(np.float32))
+    hand0 = mesh[tip | nxt | far] + [0.0, 0.0, 0.02]  # fingers reach under the lifted layer too
+    motion = HandMotion(hand0, hand0 + [0.05, 0.0, 0.04], np.r_[cloth, layer[::50]], cam, depth)
+    hp = HFMParams().hand.model_copy(update={"hidden_margin": 0.01})
+    held_tip = np.nonzero(tip)[0]
+    assert motion.under_cloth(mesh[far], 0.01).all() and not motion.under_cloth(mesh[nxt], 0.01).any()
+    assert set(hand_grasp(mesh, motion, held_tip, hp)[0]) == set(np.nonzero(hidden)[0])
+    on = hp.model_copy(update={"grow_hand_hidden": True})
+    assert set(hand_grasp(mesh, motion, held_tip, on)[0]) == set(np.nonzero(tip | nxt)[0])
+    # The first grasp (nothing held yet) is not limited.
+    assert set(hand_grasp(mesh, motion, [], on)[0]) == set(np.nonzero(hidden)[0])
