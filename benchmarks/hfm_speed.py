@@ -3,7 +3,7 @@
     python benchmarks/hfm_speed.py --save-inputs flip.npz            # on a full install (recordings)
     python benchmarks/hfm_speed.py --inputs flip.npz --device cuda   # anywhere with warp/newton/torch
 
-On the `device` machines (no Warp, Newton, OpenCV or MCAP there): scripts/device/bundle.sh (two calls).
+On the `device` machines (no Warp, Newton, OpenCV or MCAP there): scripts/device/bundle.sh (three calls).
 
 The inputs are a case's segmented clouds, matches, first mesh (``data/mesh/<case>/align``) and
 the initial detector's keypoints per frame (detected once, so the timing is the HFM step: the
