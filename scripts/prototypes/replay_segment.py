@@ -121,6 +121,9 @@ Variants:
         0.0313 / 0.0407 / 0.0320 [0.0319 / 0.0408 / 0.0320], flip-0 and fold-0 (s0) equal.
         Sound but worth 0.2-0.3 mm on the means: not adopted alone; a candidate to go with the
         next hfm.py change (it costs a 67-min repro).
+    hand_median: each hand moves its held cloth by the component-wise median of its points' flow
+        steps instead of their mean (``hand.motion: hand``; scripts/prototypes/hand_step_estimators.py
+        found the median nearer the true step: knot 90th percentile 4.5 against 11.1 mm).
     oracle_hand: every hand point the flow kept moves by the true step of its nearest demo hand
         (``metadata.hands``), and the hands are labelled by that hand: an upper bound for a
         better hand tracker on the same points. Measured 2026-12-21 (Ours, knot-4, stored start
@@ -626,7 +629,8 @@ def main() -> None:
             return step_rb(sim, tpl, previous, matches, kp, switches, params, cloud, samples, cloud_drop, hand)
 
         hfm.hfm_step = hfm_step
-    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand", "oracle_hidden", "oracle_keypoints", "oracle_grasp", "hold_fixed"):
+    elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand", "oracle_hidden", "oracle_keypoints", "oracle_grasp", "hold_fixed",
+                       "hand_median"):
         pass  # below, on the frames / the first frame's fit
     elif a.variant == "guard_log":
         guard = hfm._guard
@@ -1227,6 +1231,24 @@ def main() -> None:
             return held, targets
 
         hfm.hand_grasp = fixed_grasp
+
+    if a.variant == "hand_median":  # each hand's step: the component-wise median of its points' flow, not the mean
+        from scipy.spatial import cKDTree
+
+        import tiebot.real2sim.hand_hold as hand_hold
+
+        def median_targets(mesh, motion, held, params_, tree=None):
+            held = np.asarray(held, np.int64)
+            hand = cKDTree(motion.start) if tree is None else tree
+            label = motion.hands(params_.hand_gap, params_.min_points)
+            owner = label[hand.query(mesh[held])[1]]
+            step = motion.end - motion.start
+            disp = np.zeros((len(held), 3))
+            for c in np.unique(owner):
+                disp[owner == c] = np.median(step[label == c], axis=0)
+            return mesh[held] + disp
+
+        hand_hold.held_targets = median_targets
 
     atlas = None
     if a.variant == "model_flow":
