@@ -10,7 +10,7 @@ cd /tmp/w && cat part.aa part.ab | xz -d | tar xf - && cd files
 mkdir -p /tmp/site && cp -r warp warp_lang-*.dist-info /tmp/site/
 # Newton 1.8 builds its model with CPU kernels (colouring, vertex adjacency): Warp's CPU compiler,
 # carried by the third call (.gpu/r3), goes back beside warp.so.
-[ -f /tmp/w/warp-clang.so.xz ] && xz -dc /tmp/w/warp-clang.so.xz > /tmp/site/warp/bin/warp-clang.so
+xz -dc /tmp/w/warp-clang.so.xz > /tmp/site/warp/bin/warp-clang.so
 python3 -m pip install -q --no-deps --no-index --no-compile --target /tmp/site *.whl 2>&1 | tail -3
 tar xzf fpsample-1.0.2.tar.gz && cd fpsample-1.0.2
 EXT=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')

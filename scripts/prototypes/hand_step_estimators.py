@@ -21,7 +21,7 @@ true hand is the demo's hand nearest the cluster's median in x-y):
 Measured 2026-12-21 (session 37; step error, m, median / mean / 90th percentile over the
 (frame, cluster) pairs): knot (69 pairs) flow_mean 0.0011 / 0.0071 / 0.0111, flow_med 0.0004 /
 0.0060 / 0.0045, icp_t 0.0006 / 0.0075 / 0.0268, icp_rigid 0.0008 / 0.0091 / 0.0197, model
-0.0003 / 0.0106 / 0.0365 (g0 - h0, the model's grasp point against the true one, 0-1 mm where a
+0.0003 / 0.0103 / 0.0365 (g0 - h0, the model's grasp point against the true one, 0-1 mm where a
 cluster holds one whole hand). Fold: flow_mean 0.0011 / 0.0011 / 0.0017, flow_med 0.0006 /
 0.0006 / 0.0009, model 0.0000 / 0.0001 / 0.0002; ring_lift: flow_mean 0.0003 / 0.0042 / 0.0126,
 flow_med 0.0000 / 0.0034 / 0.0106; flip: 0.0011 / 0.0022 / 0.0024 against 0.0007 / 0.0020 / 0.0017.
@@ -36,13 +36,16 @@ where the two hands overlap (knot frames 57-65): summed step error 0.75-2.98 m a
 """
 import json
 import sys
+from functools import lru_cache
 
 import numpy as np
 import open3d as o3d
+from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from tiebot.config import load
 from tiebot.io.recording import read_recording
+from tiebot.perception.flow import TwoWayFlow
 from tiebot.perception.hand import frame_hand, hand_motion
 
 cfg = load("params.yaml")
@@ -51,6 +54,13 @@ case = sys.argv[1] if len(sys.argv) > 1 else "knot"
 seg = read_recording(f"data/segment/{case}.mcap")
 demo = read_recording(f"data/demo/{case}.mcap", max_frames=1)
 hands = json.loads(demo.metadata["tiebot"]["hands"])
+flow = TwoWayFlow()
+
+
+@lru_cache(maxsize=2)
+def hand_of(t):
+    """Frame t's hand points and colours (each frame is frame t of one pair and t-1 of the next)."""
+    return frame_hand(seg.calibration, seg.frames[t], hp)
 
 
 def icp_t(src, dst, init, iters=30, trim=0.02):
@@ -86,15 +96,9 @@ def grasp_model(P, C):
         gz = ztop - 0.045
     else:
         gz = np.nan
-    if arm.sum() >= 10:
+    if arm.sum() >= 10:  # the arm's axis: a circle of known radius 0.03 m through its points
         xy = P[arm, :2]
-        c = xy.mean(axis=0)
-        for _ in range(50):  # circle of known radius 0.03 (Gauss-Newton on the centre)
-            v = xy - c
-            r = np.linalg.norm(v, axis=1) + 1e-9
-            res = r - 0.03
-            J = -v / r[:, None]
-            c = c - np.linalg.lstsq(J, res, rcond=None)[0]
+        c = least_squares(lambda c: np.linalg.norm(xy - c, axis=1) - 0.03, xy.mean(axis=0)).x
     elif skin.sum() >= 5:
         top = skin & (P[:, 2] > ztop - 0.005)
         c = P[top, :2].mean(axis=0)
@@ -108,12 +112,11 @@ for t in range(1, len(seg)):
     h0 = np.asarray(hands[t - 1], float).reshape(-1, 3)
     h1 = np.asarray(hands[t], float).reshape(-1, 3)
     f0, f1 = seg.frames[t - 1], seg.frames[t]
-    m = hand_motion(seg.calibration, f0, f1, hp)
+    m = hand_motion(seg.calibration, f0, f1, hp, flow)
     if not m.seen or not len(h0) or len(h0) != len(h1):
         continue
     label = m.hands(hp.hand_gap, hp.min_points)
-    P0, C0 = frame_hand(seg.calibration, f0, hp)
-    P1, C1 = frame_hand(seg.calibration, f1, hp)
+    (P0, C0), (P1, C1) = hand_of(t - 1), hand_of(t)
     for c in np.unique(label):
         sel = label == c
         S = m.start[sel]

@@ -1233,20 +1233,20 @@ def main() -> None:
         hfm.hand_grasp = fixed_grasp
 
     if a.variant == "hand_median":  # each hand's step: the component-wise median of its points' flow, not the mean
-        from scipy.spatial import cKDTree
+        from dataclasses import replace as _replace_motion
 
         import tiebot.real2sim.hand_hold as hand_hold
 
+        mean_targets = hand_hold.held_targets
+
         def median_targets(mesh, motion, held, params_, tree=None):
-            held = np.asarray(held, np.int64)
-            hand = cKDTree(motion.start) if tree is None else tree
+            """The pipeline's held_targets on a motion whose every point takes its hand's median
+            step, so the mean it takes per hand is that median."""
             label = motion.hands(params_.hand_gap, params_.min_points)
-            owner = label[hand.query(mesh[held])[1]]
             step = motion.end - motion.start
-            disp = np.zeros((len(held), 3))
-            for c in np.unique(owner):
-                disp[owner == c] = np.median(step[label == c], axis=0)
-            return mesh[held] + disp
+            for c in np.unique(label):
+                step[label == c] = np.median(step[label == c], axis=0)
+            return mean_targets(mesh, _replace_motion(motion, end=motion.start + step), held, params_, tree)
 
         hand_hold.held_targets = median_targets
 
