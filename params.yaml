@@ -129,6 +129,7 @@ keypoints:              # stages keypoints, keypoint_table (oriented keypoints; 
     points: 1024
     colour: true        # RGB input: a tie's two sides differ in colour, not in shape
     hand: false         # the hand's points join the cloud, flagged (tiebot/perception/hand.py). Table 3 chain, two draws (seed 0 / seed 7 on one thread), off -> on: all 0.0271 -> 0.0262 / 0.0314 -> 0.0341 m; hidden 0.0886 -> 0.0708 / 0.0997 -> 0.0829; in view 0.0118 -> 0.0150 / 0.0143 -> 0.0220: the hidden tip gains what the cloth in view loses (docs/keypoints.md, "The hand as input")
+    hand_points: 0      # with hand: this many hand points sampled on top of the 1024 of cloth (0: one pool). 256, the same two draws: all 0.0300 / 0.0313 m, in view 0.0172 / 0.0226, hidden 0.0814 / 0.0660: the cloth in view loses even at full density (docs/keypoints.md)
     sa: [[256, 0.05, 16, [32, 32, 64]], [64, 0.15, 16, [64, 64, 128]], [16, 0.4, 16, [128, 128, 256]], [0, 0.0, 0, [256, 256]]]
     fp: [[256, 256], [256, 128], [128, 128], [128, 64]]
     head: 64

@@ -226,6 +226,8 @@ class KeypointNetParams(_Strict):
     colour: bool = Field(True, description="RGB as input features: the two sides differ in colour, not shape")
     hand: bool = Field(False, description="the demonstrator's hand points join the cloud, flagged by one more input feature: "
                        "a hand hides the cloth it holds, and its points show where that cloth is (tiebot/perception/hand.py)")
+    hand_points: int = Field(0, ge=0, description="with hand: sample this many of the hand's points on top of `points` of the cloth's, "
+                             "so the hand takes no share of the cloth's samples; 0: cloth and hand are sampled as one pool of `points`")
     sa: tuple[tuple[int, float, int, tuple[int, ...]], ...] = Field(
         ((256, 0.05, 16, (32, 32, 64)), (64, 0.15, 16, (64, 64, 128)), (16, 0.4, 16, (128, 128, 256)), (0, 0.0, 0, (256, 256))),
         description="set abstractions: (centres, radius m, neighbours, MLP widths), fine to coarse; 0 centres = global",

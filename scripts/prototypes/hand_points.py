@@ -13,11 +13,14 @@ Runs Table 3's Iterative chain (the initial detector near frame 0, then a warm r
 t-1 before each test frame t) with the pipeline's seeds, and prints the errors next to the
 stored Table 3 (``reports/table3/frames.csv``).
 
-    .venv/bin/python scripts/prototypes/hand_points.py --out /tmp/hand23 [--no-hand] [--seed 7 --threads 1]
+    .venv/bin/python scripts/prototypes/hand_points.py --out /tmp/hand23 [--no-hand] [--seed 7 --threads 1] [--hand-points 256]
 
 Measured 2026-12-18 (this 2-core box), off -> on: seed 0 0.0271 -> 0.0262 m (hidden 0.0886 ->
 0.0708, in view 0.0118 -> 0.0150); seed 7 on one thread 0.0314 -> 0.0341 (hidden 0.0997 ->
 0.0829, in view 0.0143 -> 0.0220). Off by default (docs/keypoints.md, "The hand as input").
+``--hand-points 256`` (2026-12-21: the cloth keeps its 1024 samples, the hand's on top): seed 0
+0.0300 m (in view 0.0172, hidden 0.0814), seed 7 0.0313 (0.0226, 0.0660): the cloth in view still
+loses, so the density was not the cause. Not adopted.
 """
 from __future__ import annotations
 
@@ -34,6 +37,8 @@ def main() -> None:
     ap.add_argument("--no-hand", action="store_true", help="the same chain without the hand (the baseline draw)")
     ap.add_argument("--data", type=Path, default=Path("data"))
     ap.add_argument("--seed", type=int, help="another draw: replaces params.yaml's seed (a pair of runs with and without the hand)")
+    ap.add_argument("--hand-points", type=int, default=0,
+                    help="keypoints.net.hand_points: hand points sampled on top of the cloth's (0: one pool, as measured first)")
     ap.add_argument("--threads", type=int, help="torch threads (the draw depends on it; the pipeline's is the default)")
     a = ap.parse_args()
     if a.threads:
@@ -53,7 +58,7 @@ def main() -> None:
     if a.seed is not None:
         cfg = cfg.model_copy(update={"seed": a.seed})
     hand_on = not a.no_hand
-    cfg = cfg.model_copy(update={"keypoints": cfg.keypoints.model_copy(update={"net": cfg.keypoints.net.model_copy(update={"hand": hand_on})})})
+    cfg = cfg.model_copy(update={"keypoints": cfg.keypoints.model_copy(update={"net": cfg.keypoints.net.model_copy(update={"hand": hand_on, "hand_points": a.hand_points if hand_on else 0})})})
     d = a.data
     test = load_test_set(cfg, d / "templates", d / "demo", d / "segment")
     tpl, truth, seg = test.template, test.truth, test.segment

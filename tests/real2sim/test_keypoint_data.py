@@ -140,3 +140,18 @@ def test_hand_points_join_the_cloud_flagged_and_labelled_as_the_cloth_they_hold(
     near = np.linalg.norm(clouds.points[0, on] - start[k], axis=1) < 0.06
     assert near.any() and clouds.prob[0, on][near, 2].max() > 0.5  # the hand over keypoint 2 stands for it
     assert len(CloudSet.concat([clouds, clouds]).hand) == 2
+
+
+def test_hand_points_on_top_keep_the_cloths_samples(made):
+    """``hand_points`` given: each cloud has ``points`` of cloth and then that many of the hand,
+    every point labelled (the hand's as the cloth it holds)."""
+    cfg, tpl, start, *_ = made
+    k = int(tpl.keypoints[2])
+    held = Shapes(start[None].astype(np.float32), start[k][None, None].astype(np.float32))
+    cam = PinholeCamera.from_config(cfg.camera)
+    params = PARAMS.model_copy(update={"views": 1, "side_swap": 0.0, "occlude_share": 1.0})
+    clouds = render_clouds(tpl, held, cam, params, 256, cfg.render, seed=2, hand=HandConfig(), hand_points=32)
+    assert clouds.points.shape == (1, 288, 3) and clouds.prob.shape == (1, 288, 5)
+    assert not clouds.hand[0, :256].any() and clouds.hand[0, 256:].all()
+    assert (clouds.points[0, 256:, 2] > HandConfig().min_height).all()
+    assert clouds.prob[0, 256:, 2].max() > 0.5  # the hand over keypoint 2 stands for it

@@ -109,7 +109,34 @@ def sample_cloud(points: np.ndarray, count: int, rng: np.random.Generator, rando
     import fpsample
 
     start = int(rng.integers(n)) if random_start else 0
-    return fpsample.bucket_fps_kdline_sampling(np.asarray(points, np.float32), count, h=7, start_idx=start).astype(np.int64)
+    h = min(7, int(np.log2(n)))  # the kd-tree's height must fit the cloud (2**h <= N; 7 for every cloud of 128 or more)
+    return fpsample.bucket_fps_kdline_sampling(np.asarray(points, np.float32), count, h=h, start_idx=start).astype(np.int64)
+
+
+def sample_cloth_and_hand(points: np.ndarray, hand: np.ndarray, count: int, hand_count: int, rng: np.random.Generator,
+                          random_start: bool = False) -> np.ndarray:
+    """Indices of ``count`` cloth points and then ``hand_count`` hand points of one cloud (N, 3),
+    each set farthest-point sampled on its own (:func:`sample_cloud`).
+
+    Why apart: sampled as one pool, a hand of 1,900 points beside 3,400 of cloth takes a third of
+    the samples, and the cloth's keypoints in view lose accuracy with the density
+    (docs/keypoints.md, "The hand as input"). Where fewer than 16 hand points are seen they are
+    repeated; where none is, the first cloth samples fill the hand's places (flagged as cloth by
+    the caller), so every cloud has ``count + hand_count`` points.
+
+    Args:
+        hand: (N,) bool, True on the hand's points.
+    """
+    hand = np.asarray(hand, bool)
+    cloth_idx, hand_idx = np.flatnonzero(~hand), np.flatnonzero(hand)
+    picked = cloth_idx[sample_cloud(points[cloth_idx], count, rng, random_start)]
+    if len(hand_idx) >= 16:
+        extra = hand_idx[sample_cloud(points[hand_idx], hand_count, rng, random_start)]
+    elif len(hand_idx):
+        extra = hand_idx[rng.choice(len(hand_idx), hand_count)]
+    else:
+        extra = picked[np.arange(hand_count) % len(picked)]
+    return np.r_[picked, extra]
 
 
 class KeypointDetector:
@@ -160,7 +187,11 @@ class KeypointDetector:
             hp, hc = np.asarray(hand[0], np.float64).reshape(-1, 3), np.asarray(hand[1], np.float64).reshape(-1, 3)
             points, flag = np.concatenate([points, hp]), np.r_[flag, np.ones(len(hp))]
             colours = None if colours is None else np.concatenate([np.asarray(colours, np.float64), hc])
-        idx = self.sample(points)
+        if self.net_params.hand and self.net_params.hand_points:
+            idx = sample_cloth_and_hand(points, flag > 0, self.net_params.points, self.net_params.hand_points,
+                                        np.random.default_rng(self.seed))
+        else:
+            idx = self.sample(points)
         pts = points[idx]
         c = centre(pts)
         xyz = torch.as_tensor((pts - c)[None], dtype=torch.float32, device=self.device)

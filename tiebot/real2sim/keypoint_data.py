@@ -25,7 +25,7 @@ from tiebot.cloth.template import ClothTemplate
 from tiebot.config import HandConfig, KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
 from tiebot.io.workers import process_pool
 from tiebot.perception.hand import hand_pixels
-from tiebot.perception.keypoints import sample_cloud
+from tiebot.perception.keypoints import sample_cloth_and_hand, sample_cloud
 from tiebot.render.camera import PinholeCamera, look_at
 
 
@@ -214,13 +214,15 @@ def hide_span(points: np.ndarray, colours: np.ndarray, verts: np.ndarray, u: np.
 
 
 def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params: KeypointDataParams, points: int,
-                  render_cfg: RenderConfig, seed: int, progress=None, hand: HandConfig | None = None) -> CloudSet:
+                  render_cfg: RenderConfig, seed: int, progress=None, hand: HandConfig | None = None,
+                  hand_points: int = 0) -> CloudSet:
     """Render every shape ``params.views`` times and label ``points`` points of each cloud.
 
     With ``hand`` (``keypoints.net.hand``), the rendered hand's points join each cloud, found by
     the rule that finds them in the demo's frames (:func:`tiebot.perception.hand.hand_pixels`)
     and flagged in :attr:`CloudSet.hand`; each is labelled as the cloth surface nearest it, the
-    cloth it holds.
+    cloth it holds. With ``hand_points`` too, that many hand points are sampled on top of the
+    ``points`` of cloth (:func:`tiebot.perception.keypoints.sample_cloth_and_hand`).
 
     A share ``params.side_swap`` of the views shows the shape with its sides swapped (the tie
     turned over about its midline): without them, data near a mostly front-up tie teaches the
@@ -269,14 +271,17 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                     pts = np.concatenate([pts, hp])
                     col = np.concatenate([col, view.color[hrc[:, 0], hrc[:, 1]].astype(np.float32) / 255.0])
                     flag = np.r_[flag, np.ones(len(hp), np.float32)]
-                pick = sample_cloud(pts, points, rng, random_start=True)
+                if hand is not None and hand_points:
+                    pick = sample_cloth_and_hand(pts, flag > 0, points, hand_points, rng, random_start=True)
+                else:
+                    pick = sample_cloud(pts, points, rng, random_start=True)
                 clouds.append((pts[pick], col[pick], swapped, flag[pick]))
             if clouds:
                 # One labelling per shape: geodesics, the closest-point scene and the axes once.
                 pts = np.concatenate([c[0] for c in clouds])
                 prob, z, x = point_labels(verts, tpl.faces, tpl.uv, tpl.keypoints, pts, params.sigma)
                 for i, (p, col, swapped, flag) in enumerate(clouds):
-                    rows = slice(i * points, (i + 1) * points)
+                    rows = slice(i * len(p), (i + 1) * len(p))
                     # The turned-over material: z (front to back) and y flip, x (along u) stays.
                     sign = -1.0 if swapped else 1.0
                     view_poses = poses * ([1.0, sign, sign, 1.0] if swapped else 1.0)

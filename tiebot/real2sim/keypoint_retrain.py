@@ -95,7 +95,8 @@ class KeypointTrainer:
         t1 = time.perf_counter()
         with tqdm(total=count, desc="render training clouds", leave=False) as bar:
             clouds = render_clouds(self.template, shapes, self.camera, self.kp.data, self.kp.net.points, self.cfg.render, seed, bar,
-                                   hand=self.cfg.mesh_sequence.hfm.hand if self.kp.net.hand else None)
+                                   hand=self.cfg.mesh_sequence.hfm.hand if self.kp.net.hand else None,
+                                   hand_points=self.kp.net.hand_points)
         return clouds, t1 - t0, time.perf_counter() - t1
 
     def _fit(self, net: KeypointNet, clouds: CloudSet, steps: int, seed: int, desc: str, sim_s: float, render_s: float, shapes: int):
