@@ -20,7 +20,8 @@ Measured 2026-12-18 (this 2-core box), off -> on: seed 0 0.0271 -> 0.0262 m (hid
 0.0829, in view 0.0143 -> 0.0220). Off by default (docs/keypoints.md, "The hand as input").
 ``--hand-points 256`` (2026-12-21: the cloth keeps its 1024 samples, the hand's on top): seed 0
 0.0300 m (in view 0.0172, hidden 0.0814), seed 7 0.0313 (0.0226, 0.0660): the cloth in view still
-loses, so the density was not the cause. Not adopted.
+loses, so the density was not the cause. Not adopted. With ``--centre-cloth`` too (each cloud
+centred on its cloth samples alone): seed 0 0.0359 (0.0254, 0.0780), seed 7 0.0315 (0.0226, 0.0667).
 """
 from __future__ import annotations
 
@@ -39,6 +40,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, help="another draw: replaces params.yaml's seed (a pair of runs with and without the hand)")
     ap.add_argument("--hand-points", type=int, default=0,
                     help="keypoints.net.hand_points: hand points sampled on top of the cloth's (0: one pool, as measured first)")
+    ap.add_argument("--centre-cloth", action="store_true",
+                    help="with --hand-points: centre each cloud on its cloth samples alone (the first `points`), not on all")
     ap.add_argument("--threads", type=int, help="torch threads (the draw depends on it; the pipeline's is the default)")
     a = ap.parse_args()
     if a.threads:
@@ -59,6 +62,18 @@ def main() -> None:
         cfg = cfg.model_copy(update={"seed": a.seed})
     hand_on = not a.no_hand
     cfg = cfg.model_copy(update={"keypoints": cfg.keypoints.model_copy(update={"net": cfg.keypoints.net.model_copy(update={"hand": hand_on, "hand_points": a.hand_points if hand_on else 0})})})
+    if a.centre_cloth:
+        if not a.hand_points:
+            ap.error("--centre-cloth needs --hand-points (the cloth's samples come first only then)")
+        import tiebot.nets.keypoint_train as kt
+        import tiebot.perception.keypoints as kd
+
+        n_cloth, plain = cfg.keypoints.net.points, kt.centre
+
+        def cloth_centre(points: np.ndarray) -> np.ndarray:
+            return plain(points[..., :n_cloth, :])
+
+        kt.centre = kd.centre = cloth_centre  # training batches and the detector centre alike
     d = a.data
     test = load_test_set(cfg, d / "templates", d / "demo", d / "segment")
     tpl, truth, seg = test.template, test.truth, test.segment
