@@ -247,6 +247,8 @@ class KeypointNetParams(_Strict):
             raise ValueError(f"fp needs one entry per sa level ({len(self.sa)}), got {len(self.fp)}")
         if self.sa and self.sa[0][0] > self.points:
             raise ValueError(f"sa[0] samples {self.sa[0][0]} centres from clouds of {self.points} points")
+        if self.hand_points and not self.hand:
+            raise ValueError(f"hand_points ({self.hand_points}) samples the hand's points: it needs hand: true")
         return self
 
 

@@ -40,7 +40,7 @@ from tiebot.stages.keypoint_table import load_test_set
 class _Resampled(KeypointDetector):
     """The pipeline's detector, sampling its points from a random start drawn from ``seed``."""
 
-    def sample(self, points):
+    def sample(self, points, hand=None):  # the pipeline's nets take no hand
         return sample_cloud(points, self.net_params.points, np.random.default_rng(self.seed), random_start=True)
 
 

@@ -68,3 +68,8 @@ def test_sample_cloth_and_hand_repeats_a_small_hand():
     hand[:5] = True
     idx = sample_cloth_and_hand(pts, hand, 64, 16, rng)
     assert len(idx) == 80 and not hand[idx[:64]].any() and hand[idx[64:]].all()
+
+
+def test_hand_points_need_the_hand():
+    with pytest.raises(ValueError, match="hand_points"):
+        KeypointNetParams(hand_points=32, **SMALL)

@@ -116,7 +116,9 @@ def sample_cloud(points: np.ndarray, count: int, rng: np.random.Generator, rando
 def sample_cloth_and_hand(points: np.ndarray, hand: np.ndarray, count: int, hand_count: int, rng: np.random.Generator,
                           random_start: bool = False) -> np.ndarray:
     """Indices of ``count`` cloth points and then ``hand_count`` hand points of one cloud (N, 3),
-    each set farthest-point sampled on its own (:func:`sample_cloud`).
+    each set farthest-point sampled on its own (:func:`sample_cloud`); with ``hand_count`` 0, the
+    whole cloud as one pool of ``count`` (``keypoints.net.hand_points`` 0, the default). Training
+    and the detector both sample through here.
 
     Why apart: sampled as one pool, a hand of 1,900 points beside 3,400 of cloth takes a third of
     the samples, and the cloth's keypoints in view lose accuracy with the density
@@ -127,6 +129,8 @@ def sample_cloth_and_hand(points: np.ndarray, hand: np.ndarray, count: int, hand
     Args:
         hand: (N,) bool, True on the hand's points.
     """
+    if not hand_count:
+        return sample_cloud(points, count, rng, random_start)
     hand = np.asarray(hand, bool)
     cloth_idx, hand_idx = np.flatnonzero(~hand), np.flatnonzero(hand)
     picked = cloth_idx[sample_cloud(points[cloth_idx], count, rng, random_start)]
@@ -158,9 +162,11 @@ class KeypointDetector:
         self.device, self.seed = torch.device(device), seed
         self.keypoint_arc = None if keypoint_arc is None else np.asarray(keypoint_arc, np.float64)
 
-    def sample(self, points: np.ndarray) -> np.ndarray:
-        """Indices of ``net_params.points`` points (:func:`sample_cloud`, first point first)."""
-        return sample_cloud(points, self.net_params.points, np.random.default_rng(self.seed))
+    def sample(self, points: np.ndarray, hand: np.ndarray | None = None) -> np.ndarray:
+        """Indices of the points fed to the net (:func:`sample_cloth_and_hand`, first point first);
+        ``hand``: (N,) bool, True on the hand's points (None: none)."""
+        return sample_cloth_and_hand(points, hand, self.net_params.points, self.net_params.hand_points,
+                                     np.random.default_rng(self.seed))
 
     @torch.no_grad()
     def predict(self, points: np.ndarray, colours: np.ndarray | None = None,
@@ -187,11 +193,7 @@ class KeypointDetector:
             hp, hc = np.asarray(hand[0], np.float64).reshape(-1, 3), np.asarray(hand[1], np.float64).reshape(-1, 3)
             points, flag = np.concatenate([points, hp]), np.r_[flag, np.ones(len(hp))]
             colours = None if colours is None else np.concatenate([np.asarray(colours, np.float64), hc])
-        if self.net_params.hand and self.net_params.hand_points:
-            idx = sample_cloth_and_hand(points, flag > 0, self.net_params.points, self.net_params.hand_points,
-                                        np.random.default_rng(self.seed))
-        else:
-            idx = self.sample(points)
+        idx = self.sample(points, flag > 0)
         pts = points[idx]
         c = centre(pts)
         xyz = torch.as_tensor((pts - c)[None], dtype=torch.float32, device=self.device)

@@ -25,7 +25,7 @@ from tiebot.cloth.template import ClothTemplate
 from tiebot.config import HandConfig, KeypointDataParams, MaterialConfig, RenderConfig, SimConfig
 from tiebot.io.workers import process_pool
 from tiebot.perception.hand import hand_pixels
-from tiebot.perception.keypoints import sample_cloth_and_hand, sample_cloud
+from tiebot.perception.keypoints import sample_cloth_and_hand
 from tiebot.render.camera import PinholeCamera, look_at
 
 
@@ -231,6 +231,8 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
     """
     from tiebot.render.rgbd import ClothMesh, Occluder, Renderer  # PyBullet: only where clouds are rendered
 
+    if hand_points and hand is None:
+        raise ValueError(f"hand_points ({hand_points}) samples the hand's points: it needs hand (keypoints.net.hand)")
     rng = np.random.default_rng(seed)
     aspect = float(np.ptp(tpl.vertices[:, 0]) / np.ptp(tpl.vertices[:, 1]))
     out: dict[str, list] = {k: [] for k in ("points", "colours", "prob", "z", "x", "poses", "hand")}
@@ -271,10 +273,7 @@ def render_clouds(tpl: ClothTemplate, shapes: Shapes, cam: PinholeCamera, params
                     pts = np.concatenate([pts, hp])
                     col = np.concatenate([col, view.color[hrc[:, 0], hrc[:, 1]].astype(np.float32) / 255.0])
                     flag = np.r_[flag, np.ones(len(hp), np.float32)]
-                if hand is not None and hand_points:
-                    pick = sample_cloth_and_hand(pts, flag > 0, points, hand_points, rng, random_start=True)
-                else:
-                    pick = sample_cloud(pts, points, rng, random_start=True)
+                pick = sample_cloth_and_hand(pts, flag > 0, points, hand_points, rng, random_start=True)
                 clouds.append((pts[pick], col[pick], swapped, flag[pick]))
             if clouds:
                 # One labelling per shape: geodesics, the closest-point scene and the axes once.
