@@ -104,6 +104,7 @@ segment:                # stage segment (tiebot/perception/segment.py); pixels a
   fb_tolerance: 1.5
   keep_overlap: 0.3
   max_tie_height: 0.25  # regions reaching higher are arms
+  hand_gap: 0.03        # a region touching an arm less than this below it is the arm's hand (palm 1.1 cm, cloth 6-11 cm)
   tie_components: 4
   tie_sigma: 3.0
   refit_every: 5

@@ -196,6 +196,9 @@ class SegmentConfig(_Strict):
     fb_tolerance: float = Field(1.5, gt=0, description="flow carrying the previous mask: round trip error allowed, px")
     keep_overlap: float = Field(0.3, gt=0, le=1, description="share of a region on the previous mask to keep it")
     max_tie_height: float = Field(0.25, gt=0, description="regions reaching higher above the table are arms, m")
+    hand_gap: float = Field(
+        0.03, gt=0, description="a region touching an arm less than this below it (median, m) is the arm's hand, not tie"
+    )
     tie_components: int = Field(4, ge=1, le=10, description="Gaussians in the tie's colour model (Lab)")
     tie_sigma: float = Field(3.0, gt=0, description="colour within this Mahalanobis distance is tie-like")
     refit_every: int = Field(5, ge=1, description="frames between refits of the tie's colour model")

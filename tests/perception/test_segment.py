@@ -59,3 +59,45 @@ def test_far_side_of_a_depth_jump_is_cut():
     d[:, 3:] = 0.98  # a 2 cm step: columns 3+ are nearer
     cut = far_side_of_jumps(d, 0.005)
     assert cut[:, 2].all() and not cut[:, 3].any() and cut.sum() == 4
+
+
+def test_a_region_continuing_an_arm_is_its_hand_and_cloth_beside_it_is_not(calib):
+    labels = np.zeros((20, 20), np.int32)
+    h = np.zeros((20, 20))
+    labels[0:10, 5:10], h[0:10, 5:10] = 1, 0.07  # the arm's end, 7 cm up
+    labels[10:15, 5:10], h[10:15, 5:10] = 2, 0.06  # the palm just below it, 1 cm lower
+    labels[0:10, 11:16], h[0:10, 11:16] = 3, 0.005  # cloth beside the arm, 6.5 cm lower
+    labels[16:20, 0:20], h[16:20, 0:20] = 4, 0.005  # cloth out of reach of the arm
+    arm = np.array([False, True, False, False, False])
+    seg = ClassicalSegmenter(Config().segment, calib)
+    assert seg._hands(labels, 5, arm, h).tolist() == [False, False, True, False, False]
+    assert not seg._hands(labels, 5, np.zeros(5, bool), h).any()
+
+
+def test_a_hand_region_comes_back_only_in_the_ties_colours(calib):
+    # A region the flow lost near the tie comes back when it is tie-coloured or unlike every
+    # arm seen (the tie's other side); a region continuing an arm (its palm) only in tie colours.
+    from tiebot.io.recording import Frame
+    from tiebot.perception.colour import ColourModel, to_lab
+
+    rng = np.random.default_rng(0)
+    red, blue_grey, skin = (178, 34, 40), (64, 77, 115), (219, 171, 140)
+    seg = ClassicalSegmenter(Config().segment, calib)
+
+    def model(rgb):
+        px = np.clip(np.array(rgb) + rng.normal(0, 4, (400, 3)), 0, 255).astype(np.uint8)
+        return ColourModel(2, 0).fit(to_lab(px))
+
+    seg.tie, seg.distractor = model(red), model(blue_grey)
+    seg.prior = np.zeros((40, 40), bool)
+    seg.prior[5:10, 5:35] = True
+    labels = np.zeros((40, 40), np.int32)
+    labels[12:20, 5:15], labels[12:20, 20:30] = 1, 2  # a palm, and a piece of tie
+    color = np.full((40, 40, 3), 200, np.uint8)
+    color[labels == 1], color[labels == 2] = skin, red
+    frame = Frame(index=1, t_ns=0, color=color, depth=np.ones((40, 40), np.float32))
+    area = np.bincount(labels.ravel(), minlength=3)
+    kept = np.zeros(3, bool)
+    assert seg._recovered(frame, labels, 3, area, kept).tolist() == [False, True, True]
+    hand = np.array([False, True, False])
+    assert seg._recovered(frame, labels, 3, area, kept, hand).tolist() == [False, False, True]
