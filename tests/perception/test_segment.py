@@ -74,9 +74,10 @@ def test_a_region_continuing_an_arm_is_its_hand_and_cloth_beside_it_is_not(calib
     assert not seg._hands(labels, 5, np.zeros(5, bool), h).any()
 
 
-def test_a_hand_region_comes_back_only_in_the_ties_colours(calib):
+def test_a_palm_cut_from_its_arm_is_arm_and_never_comes_back(calib):
     # A region the flow lost near the tie comes back when it is tie-coloured or unlike every
-    # arm seen (the tie's other side); a region continuing an arm (its palm) only in tie colours.
+    # arm seen (the tie's other side); a palm, unlike the arm's sleeve, would come back too,
+    # unless it is taken for part of its arm (found by _hands), as segment() does.
     from tiebot.io.recording import Frame
     from tiebot.perception.colour import ColourModel, to_lab
 
@@ -99,5 +100,5 @@ def test_a_hand_region_comes_back_only_in_the_ties_colours(calib):
     area = np.bincount(labels.ravel(), minlength=3)
     kept = np.zeros(3, bool)
     assert seg._recovered(frame, labels, 3, area, kept).tolist() == [False, True, True]
-    hand = np.array([False, True, False])
-    assert seg._recovered(frame, labels, 3, area, kept, hand).tolist() == [False, False, True]
+    arm = np.array([False, True, False])  # the palm, continuing an arm
+    assert seg._recovered(frame, labels, 3, area, kept | arm).tolist() == [False, False, True]

@@ -12,8 +12,9 @@ The classical segmenter needs no weights:
   into regions, so a hand or gripper that touches the tie is a region of its own: it stands
   above the cloth it holds. The previous mask is carried into this frame by optical flow
   (OpenCV DIS, only where the flow passes a forward–backward check), and a region is the
-  tie when enough of it (``keep_overlap``) is covered by the carried mask. A region that
-  continues an arm across a small depth jump (``hand_gap``) is the arm's hand, not tie. Tie pixels are
+  tie when enough of it (``keep_overlap``) is covered by the carried mask. An arm is a region
+  reaching high above the table, with the hand it ends in even where a small depth jump
+  (``hand_gap``) parts them; arms are never tie. Tie pixels are
   followed by the flow; a hand that moves over the tie covers pixels whose flow fails the
   check (what it hides is gone). The pixels on the near side of a cut are then given back.
 
@@ -243,10 +244,10 @@ class ClassicalSegmenter:
         arm = top > self.cfg.max_tie_height
         arm[0] = False
         keep = (share >= self.cfg.keep_overlap) & ~arm
-        hand = self._hands(labels, n, arm, h) & ~keep & ~arm
+        arm |= self._hands(labels, n, arm, h) & ~keep  # also where a depth cut parts the hand from its arm
         if arm.any():
-            self._learn_distractors(frame, np.isin(labels, np.nonzero(arm | hand)[0]) & valid)
-        keep |= self._recovered(frame, labels, n, area, keep | arm, hand)
+            self._learn_distractors(frame, np.isin(labels, np.nonzero(arm)[0]) & valid)
+        keep |= self._recovered(frame, labels, n, area, keep | arm)
         keep[0] = False
         mask = _grow_back(np.isin(labels, np.nonzero(keep)[0]), cand, frame.depth, self.cfg.depth_edge)
         if mask.sum() < self.cfg.min_area:
@@ -263,31 +264,25 @@ class ClassicalSegmenter:
         return SegmentResult(mask)
 
     def _hands(self, labels: np.ndarray, n: int, arm: np.ndarray, h: np.ndarray) -> np.ndarray:
-        """Regions that continue an arm across a small depth jump: the hand the arm ends in.
+        """Regions that continue an ``arm`` region across a small depth jump: the hand it ends in.
 
         A palm lies just below the end of its arm, so the far side of that jump is cut and the
         two are regions of their own; a palm that first appears over the tie is not on the
-        carried mask and, coloured unlike the arm, would otherwise come back as tie (measured:
-        ring_lift frame 1, 825 px). A region is the arm's hand when, where it touches the arm
-        (within 2 px), it lies less than ``hand_gap`` below the arm (median; the palm 1.1 cm,
-        cloth beside or under an arm 6-11 cm in the demos).
+        carried mask and, coloured unlike the arm, came back as tie (ring_lift frame 1, 825 px).
+        A region is the arm's hand when, where it touches the arm (within 2 px), it lies less than
+        ``hand_gap`` below it (median; the palm 1.1 cm, cloth beside or under an arm 6-11 cm in
+        the demos). ``h``: (H, W) height above the table, m.
         """
+        from scipy import ndimage
+
         out = np.zeros(n, bool)
-        if not arm.any():
-            return out
         arm_px = np.isin(labels, np.nonzero(arm)[0])
-        kernel = np.ones((5, 5), np.uint8)
-        # The highest arm pixel within 2 px (a floor of -1 km where none: cv2 clamps infinities).
-        arm_h = cv2.dilate(np.where(arm_px & np.isfinite(h), h, -1e3).astype(np.float32), kernel)
-        ring = cv2.dilate(arm_px.astype(np.uint8), kernel).astype(bool) & ~arm_px & (labels > 0) & np.isfinite(h) & (arm_h > -1e2)
-        if not ring.any():
-            return out
-        ids, gaps = labels[ring], (arm_h - h)[ring]
-        order = np.argsort(ids, kind="stable")
-        ids, gaps = ids[order], gaps[order]
-        starts = np.r_[0, np.nonzero(np.diff(ids))[0] + 1]
-        for a, b in zip(starts, np.r_[starts[1:], len(ids)]):
-            out[ids[a]] = np.median(gaps[a:b]) < self.cfg.hand_gap
+        # The highest arm pixel within 2 px; -1 km where there is none (cv2 clamps infinities).
+        arm_h = cv2.dilate(np.where(arm_px & np.isfinite(h), h, -1e3).astype(np.float32), np.ones((5, 5), np.uint8))
+        ring = (arm_h > -1e2) & ~arm_px & (labels > 0) & np.isfinite(h)
+        ids = np.unique(labels[ring])
+        if len(ids):
+            out[ids] = ndimage.median(arm_h - h, labels=np.where(ring, labels, 0), index=ids) < self.cfg.hand_gap
         return out
 
     def _learn_distractors(self, frame: Frame, region: np.ndarray) -> None:
@@ -296,15 +291,8 @@ class ClassicalSegmenter:
             self._distractor_samples = np.concatenate([self._distractor_samples, lab])[-20000:]
             self.distractor = ColourModel(self.cfg.table_components, self.seed).fit(self._distractor_samples)
 
-    def _recovered(
-        self, frame: Frame, labels: np.ndarray, n: int, area: np.ndarray, kept: np.ndarray, hand: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Regions the flow lost but that are tie-coloured and near the tie (by ``recover_radius``).
-
-        A region unlike every hand and arm seen comes back too (the tie's other side, before the
-        tie's colour model has seen it), except a ``hand`` region (one continuing an arm, see
-        :meth:`_hands`): only the tie's own colours bring that back.
-        """
+    def _recovered(self, frame: Frame, labels: np.ndarray, n: int, area: np.ndarray, kept: np.ndarray) -> np.ndarray:
+        """Regions the flow lost but that are tie-coloured and near the tie (by ``recover_radius``)."""
         out = np.zeros(n, bool)
         if self.tie is None:
             return out
@@ -314,13 +302,11 @@ class ClassicalSegmenter:
         if not cand.any():
             return out
         lab = to_lab(frame.color[cand])
-        tie_like = self.tie.mahalanobis(lab) < self.cfg.tie_sigma
         if self.distractor is not None:
             # Anything near the tie that is not table and not coloured like a hand or arm.
-            unlike = self.distractor.mahalanobis(lab) > self.cfg.tie_sigma
-            if hand is not None:
-                unlike &= ~hand[labels[cand]]
-            tie_like |= unlike
+            tie_like = (self.distractor.mahalanobis(lab) > self.cfg.tie_sigma) | (self.tie.mahalanobis(lab) < self.cfg.tie_sigma)
+        else:
+            tie_like = self.tie.mahalanobis(lab) < self.cfg.tie_sigma
         votes = np.bincount(labels[cand][tie_like], minlength=n)
         return (votes >= self.cfg.recover_share * area) & (area >= self.cfg.min_region)
 
