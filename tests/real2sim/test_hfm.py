@@ -228,20 +228,23 @@ def test_a_hidden_tip_the_hand_lifts_follows_the_hand(world):
     assert errors["hand"] < 0.5 * errors["no hand"], errors
 
 
-def _stand_in_guard(world, monkeypatch, added, fitted, regions=4, elsewhere=False):
+def _stand_in_guard(world, monkeypatch, added, fitted, regions=4, elsewhere=False, hand_far=False):
     """Runs ``_guard`` on stand-in fits: new intersections at keypoint 2's region, where a cloud
     control and a vertex the hand holds both pulled. Redo k (0: the first fit) has
     ``added[k]`` more intersections than the frame before and Chamfer ``fitted[k]``; every redo
     keeps ``regions`` key regions. With ``elsewhere`` every other keypoint is detected 1 m off.
     Returns ``(note, intersections, calls, k)``: the guard's note and count, for each redo
     its keypoints dropped, cloud and hand switches and whether the held vertex and the cloud
-    control's vertex may not be controls, and which fit (k) the guard kept."""
+    control's vertex may not be controls, and which fit (k) the guard kept. With ``hand_far``
+    the hand holds a vertex at the template's far end, away from the intersections."""
     from tiebot.real2sim import hfm
 
     _, tpl, sim, rest = world
     kv = int(tpl.keypoints[2])
     ring = np.unique(tpl.faces[(tpl.faces == kv).any(axis=1)])
     held, pulled = int(ring[ring != kv][0]), kv
+    if hand_far:
+        held = int(np.argmax(np.linalg.norm(rest - rest[kv], axis=1)))
     around = np.nonzero((tpl.faces == kv).any(axis=1))[0]
     calls = []
 
@@ -278,6 +281,20 @@ def test_guard_tries_every_redo_and_never_drops_the_hand_with_the_cloud_alone(wo
                      ([2], False, False, False, False),  # frames too (use_frames is off there)
                      (None, False, False, False, False)], calls  # keypoints
     assert note == "keypoints 2 dropped"  # a tie: the earliest
+
+
+def test_guard_keeps_the_hand_where_the_cloth_it_holds_is_far_from_the_intersections(world, monkeypatch):
+    """Held cloth away from the new intersections did not pull a layer through: no redo drops
+    the hand's controls, and the redos after "cloud dropped" keep the hand on (fold-0 frame 13:
+    dropping the hand fitted the cloud 0.6 mm better and the truth 8 mm worse)."""
+    note, _, calls, _ = _stand_in_guard(world, monkeypatch, [3, 0, 0, 0, 0, 0, 0, 0], [0.0, 0.03, 0.02, 0.03, 0.01, 0.03, 0.03, 0.03],
+                                        hand_far=True)
+    assert calls == [([2], True, True, False, False),  # keypoints 2 dropped
+                     ([2], True, True, False, True),  # cloud controls there (the held vertex is not there)
+                     ([2], False, True, False, False),  # every cloud control, the hand kept
+                     ([2], False, True, False, False),  # frames too, the hand kept
+                     (None, False, True, False, False)], calls  # keypoints, the hand kept
+    assert note == "cloud, frames and keypoints 2 dropped"
 
 
 def test_guard_skips_a_redo_that_would_repeat_the_fit_before(world, monkeypatch):

@@ -476,7 +476,9 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     than ``prev`` (``base``); else the best of ``first`` and its redos: without the keypoints at
     the new intersections; also without the cloud controls there; also without the hand's
     controls there; without any cloud control; without the cloud and the hand; then also
-    without keypoint frames; without keypoints. Best is fewest intersections added, then the
+    without keypoint frames; without keypoints. The hand's controls are dropped only where a
+    vertex it holds is near the new intersections (within ``keypoint_radius`` of one of their
+    triangles); else every redo keeps them. Best is fewest intersections added, then the
     smallest symmetric Chamfer distance to ``cloud`` (earlier in that list on a tie); a redo that
     would repeat the fit before it is skipped. ``note`` names the fit kept ('' for ``first`` with
     none added, 'kept' for ``first`` with some).
@@ -500,26 +502,31 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
     named = f" and keypoints {','.join(map(str, dropped))}" if dropped else ""
     held = np.asarray(hand[0] if hand is not None else (), np.int64)
     there = np.setdiff1d(near, held)
-    off = replace(switches, use_cloud=False, use_hand=False)
+    # The hand's controls are dropped only where the cloth it holds is near the new intersections: held
+    # cloth away from them did not pull a layer through, and the grip is the surest evidence a frame has
+    # (fold-0 frame 13: intersections at u 0.72-0.75, the hand holding u > 0.9; dropping the hand fitted
+    # the cloud 0.6 mm better and the truth 8 mm worse).
+    hand_near = bool(np.isin(held, near).any())
+    off = replace(switches, use_cloud=False, use_hand=switches.use_hand and not hand_near)
     # Each redo: (note, switches, keypoints, vertices that may not be cloud or hand controls, when it repeats
-    # the last fit with the cloud and the hand off: "no region kept" or "none proposed").
+    # the last fit with the cloud (and the hand near) off: "no region kept" or "none proposed").
     redos = []
     if dropped:  # the keypoints there alone, every cloud and hand control kept
         redos.append((f"keypoints {','.join(map(str, dropped))} dropped", switches, kept, (), None))
     if np.isin(first[3], there).any():
         redos.append((f"cloud controls there{named} dropped", switches, kept, there, None))
-    if np.isin(held, near).any():
+    if hand_near:
         redos.append((f"cloud and hand controls there{named} dropped", switches, kept, near, None))
     if len(np.setdiff1d(first[3], held)):
         redos.append((f"cloud{named} dropped", replace(switches, use_cloud=False), kept, (), None))
-    if len(first[3]):
+    if len(first[3]) and hand_near:
         redos.append((f"cloud and hand{named} dropped", off, kept, (), None))
-    lead = "cloud and hand, " if len(first[3]) else ""
+    lead = ("cloud and hand, " if hand_near else "cloud, ") if len(first[3]) else ""
     if kp is not None and switches.use_frames:
         redos.append((f"{lead}frames{named} dropped", replace(off, use_frames=False), kept, (), "no region kept"))
     if kp is not None and switches.use_matches:
         redos.append((f"{lead}keypoints dropped", replace(off, use_keypoints=False, use_frames=False), None, (), "none proposed"))
-    # Two redos with the cloud and the hand off can be the same fit: without frames where the one before
+    # Two redos with the cloud (and the hand near) off can be the same fit: without frames where the one before
     # kept no key region (frames only turn regions), without keypoints where no key region was even
     # proposed (then no match gives way to one). Skipped, not refitted: the earlier one wins a tie anyway.
     proposed = kp is not None and bool(keypoint_goals(prev, tpl, kept, params, False)[0])
@@ -530,13 +537,13 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
 
     best, best_n, note = first, len(pairs), "kept"
     best_score = score(first, best_n)
-    last_off = None  # the last fit with the cloud and the hand off
+    last_off = None  # the last fit with the cloud (and the hand near) off
     for name, sw, poses, drop, repeats in redos:
         if last_off is not None and ((repeats == "no region kept" and last_off[2] == 0)
                                      or (repeats == "none proposed" and not proposed)):
             continue
         cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop, hand=hand)
-        if not (sw.use_cloud or sw.use_hand):
+        if replace(sw, use_frames=off.use_frames, use_keypoints=off.use_keypoints) == off:
             last_off = cand
         n = count_self_intersections(cand[0], tpl.faces)
         sc = score(cand, n)
