@@ -543,7 +543,7 @@ def _guard(sim, tpl, prev, matches, kp, switches: Switches, params: HFMParams, f
                                      or (repeats == "none proposed" and not proposed)):
             continue
         cand = hfm_step(sim, tpl, prev, matches, poses, sw, params, cloud, samples, cloud_drop=drop, hand=hand)
-        if replace(sw, use_frames=off.use_frames, use_keypoints=off.use_keypoints) == off:
+        if not sw.use_cloud and sw.use_hand == off.use_hand:
             last_off = cand
         n = count_self_intersections(cand[0], tpl.faces)
         sc = score(cand, n)
