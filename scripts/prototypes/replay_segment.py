@@ -172,6 +172,33 @@ Variants:
         0.0488 / 0.0881 / 0.0702 / 0.0813 without: no. The hand then holds u 0.96-1.0 from frame
         2, yet the carried tip is 3.5-5 cm behind the truth in frames 2-7 and is lost at 7-9 in
         some draws.
+        Again 2026-12-22 (session 41, Ours, fold-0, stored start of ffc8f8c): 0.0201 -> 0.0178 m
+        (last frame 0.0330 -> 0.0270); the tip is put right at frame 1 and is 5.3 cm off again at
+        frame 2 (the hand holds only u 0.96-0.97 then: the end under the gripper hangs from it).
+        ``oracle_grasp`` the same day: 0.0243 (the tip 6.7 cm off from frame 1 throughout: at
+        frame 1 no hand was in view at frame 0, so no grasp moves anything).
+    hidden_rigid: cloth of the fit that frame t's hand pixels hide (depth ``--margin`` in front
+        of it), that the cloud of t does not see and the hand does not hold, follows the rigid
+        motion (Kabsch, Y_{t-1} -> the first fit) of the seen cloth within ``--rigid-radius``
+        (rest) of it; the frame is refitted with it pinned there. Measured 2026-12-22 (Ours,
+        fold-0, stored start): 0.0201 -> **0.0446** m. Frames 1-2 have no such cloth (the
+        drooped end is not behind the hand's pixels); at frames 6-8 the hanging part under the
+        hand (u 0.77-1.0; the hand holds 4 vertices) is taken, moved rigidly with its seen
+        neighbours, and the tip is 12 cm off by frame 8 (6 cm before); later the cloth lying
+        under the sweeping hand (u 0.0-0.7) is taken. Not adopted.
+    held_hidden, held_free_vote, held_hidden_grown, held_hidden_far: held vertices where frame t-1's
+        depth lies more than ``--margin`` behind them (free space: the camera sees past them, so
+        the hand cannot be hiding them) are let go (held_hidden); kept but allowed to lose the
+        stretch vote to cloud controls (held_free_vote); let go except the first grasp
+        (held_hidden_grown); let go only if farther than hold_radius from every hand point
+        (held_hidden_far). Why: at knot-2 frames 25-31 the error (6-12 cm) is at u 0.7-0.9, the
+        strand lying on the table in plain view; the cloud controls that would pull it right are
+        dropped by the stretch check against held controls at u 0.88 that are 8.7 cm off (held
+        because unseen, then grown). Measured 2026-12-22 (session 41, Ours, stored start, margin
+        0.02; knot-2 / fold-0 m): baseline 0.0165 / 0.0201; held_hidden 0.0116 (Gauss 86 %) /
+        0.0592; held_free_vote 0.0226 / 0.0553; held_hidden_grown 0.0154 (Gauss 100 %) / 0.0592;
+        held_hidden_far 0.0130 (Gauss 100 %, last frame 0.0229 -> 0.0126) / 0.0246 (the fold's
+        carried tip vertices are themselves in free space and > 3 cm from the hand at frames 5, 8).
     kp_agree: where a match takes a keypoint's region, the detection is kept whole if it lies
         within ``--agree`` m of where the region's matches take the key vertex (their median
         displacement); else dropped, as the pipeline's gate does. Measured 2026-12-17 (Ours,
@@ -323,7 +350,7 @@ def main() -> None:
     ap.add_argument("--hidden-points", type=int, default=20, help="oracle_hidden: a true hand with fewer flow points than this within 8 cm is given")
     ap.add_argument("--log", type=Path, default=None)
     ap.add_argument("--start", type=Path, default=None, help="start from this --save folder, not the stored run")
-    ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json)")
+    ap.add_argument("--save", type=Path, default=None, help="write the last mesh and grasp here (last.npy, held.json), every fit (positions.npz) and frames.csv")
     ap.add_argument("--noise", type=float, default=1e-4)
     ap.add_argument("--perturb", action="store_true", help="perturb the start as variant perturb does, with any variant")
     ap.add_argument("--tip-u", type=float, default=0.955, help="oracle_tip1: vertices with u at least this are the tip")
@@ -360,6 +387,7 @@ def main() -> None:
     ap.add_argument("--oracle-kp", action="store_true", help="with any variant: as variant oracle_keypoints")
     ap.add_argument("--oracle-set", action="store_true", help="with any variant: the hand holds the demo's own grasp (as oracle_grasp), moved by the measured hand motion")
     ap.add_argument("--oracle-seen", action="store_true", help="oracle_keypoints: only the keypoints the cloud sees (within 1 cm), the others NaN")
+    ap.add_argument("--rigid-radius", type=float, default=0.05, help="hidden_rigid: rest radius (m) of the seen neighbourhood whose rigid motion the hidden cloth follows")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
     fs = {"frame": None, "drops": [], "side_pulls": []}  # free_space: the frame being fitted, and what it dropped
@@ -632,6 +660,87 @@ def main() -> None:
     elif a.variant in ("oracle_matches", "oracle_tip1", "model_flow", "oracle_hand", "oracle_hidden", "oracle_keypoints", "oracle_grasp", "hold_fixed",
                        "hand_median"):
         pass  # below, on the frames / the first frame's fit
+    elif a.variant in ("held_hidden", "held_free_vote", "held_hidden_grown", "held_hidden_far"):
+        grasp_hh = hfm.hand_grasp
+
+        def hand_grasp(mesh, motion, held, params, rest=None):
+            h, t = grasp_hh(mesh, motion, held, params, rest)
+            fs["free_held"] = np.zeros(0, np.int64)
+            if not len(h):
+                return h, t
+            if not len(held):  # a new grasp: the cloth first taken
+                fs["first_grasp"] = np.array(h, copy=True)
+            z, d = motion._depth_at(mesh[h])
+            free = d > z + a.margin  # NaN (no reading) compares False: kept
+            if a.variant == "held_hidden_grown":  # the first grasp is kept whatever the depth says
+                free &= ~np.isin(h, fs.get("first_grasp", np.zeros(0, np.int64)))
+            if a.variant == "held_hidden_far":  # cloth within hold_radius of the hand is kept whatever the depth says
+                from scipy.spatial import cKDTree as _T
+
+                free &= _T(motion.start).query(mesh[h])[0] >= params.hold_radius
+            if free.any():
+                f = fs["frame"]
+                fs.setdefault("free_drops", []).append((None if f is None else f.index, int(free.sum()), len(h),
+                                                        round(float(fs["tpl"].uv[h[free], 0].min()), 2), round(float(fs["tpl"].uv[h[free], 0].max()), 2)))
+            if a.variant == "held_free_vote":  # kept, but they may lose the stretch check to the cloud controls
+                fs["free_held"] = h[free]
+                return h, t
+            return h[~free], t[~free]
+
+        hfm.hand_grasp = hand_grasp
+        if a.variant == "held_free_vote":
+            inext_fv = hfm._inextensible
+
+            def _inextensible(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop=(), voters=None):
+                fh = fs.get("free_held")
+                if voters is not None and fh is not None and len(fh):
+                    voters = np.asarray(voters, bool) | np.isin(np.asarray(verts, np.int64)[:checked], fh)
+                return inext_fv(tpl_, prev_, regions, centres, goals, verts, targets, checked, params_, cloud_drop, voters)
+
+            hfm._inextensible = _inextensible
+    elif a.variant == "hidden_rigid":
+        from scipy.spatial import cKDTree as _Tree
+
+        step0 = hfm.hfm_step
+
+        def hfm_step(sim, tpl, previous, matches, keypoints, switches, params, cloud=None, samples=None, cloud_drop=(), hand=None):
+            y = step0(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop=cloud_drop, hand=hand)
+            f = fs["frame"]
+            view = fs.get("hand_view", {}).get(f.index) if f is not None else None
+            if view is None or not switches.use_hand or cloud is None:
+                return y
+            cam, depth, mask = view
+            fit = y[0]
+            held = np.asarray(hand[0] if hand is not None else (), np.int64)
+            uv, z = cam.project(fit)
+            c, r = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+            inside = (c >= 0) & (c < cam.width) & (r >= 0) & (r < cam.height) & (z > 0)
+            under = np.zeros(len(fit), bool)
+            i = np.nonzero(inside)[0]
+            d = depth[r[i], c[i]]
+            under[i] = mask[r[i], c[i]] & np.isfinite(d) & (d < z[i] - a.margin)
+            seen = _Tree(cloud).query(fit)[0] <= params.hand.seen_distance
+            cand = np.nonzero(under & ~seen)[0]
+            cand = np.setdiff1d(cand, np.r_[held, np.asarray(cloud_drop, np.int64)])
+            if not len(cand):
+                return y
+            rest = tpl.vertices
+            near = np.unique(np.concatenate(_Tree(rest).query_ball_point(rest[cand], a.rigid_radius)))
+            nb = np.setdiff1d(near[seen[near]], cand)
+            if len(nb) < 6:
+                return y
+            p0, p1 = previous[nb], fit[nb]
+            m0, m1 = p0.mean(0), p1.mean(0)
+            u_, _, vt = np.linalg.svd((p0 - m0).T @ (p1 - m1))
+            dd = np.sign(np.linalg.det(vt.T @ u_.T))
+            rot = vt.T @ np.diag([1.0, 1.0, dd]) @ u_.T
+            targets = (previous[cand] - m0) @ rot.T + m1
+            fs.setdefault("rigid", []).append((f.index, len(cand), round(float(tpl.uv[cand, 0].min()), 2), round(float(tpl.uv[cand, 0].max()), 2), len(nb)))
+            hv = np.r_[held, cand].astype(np.int64)
+            ht = np.r_[np.asarray(hand[1] if hand is not None else np.zeros((0, 3)), np.float64).reshape(-1, 3), targets]
+            return step0(sim, tpl, previous, matches, keypoints, switches, params, cloud, samples, cloud_drop=cloud_drop, hand=(hv, ht))
+
+        hfm.hfm_step = hfm_step
     elif a.variant == "guard_log":
         guard = hfm._guard
 
@@ -1084,6 +1193,22 @@ def main() -> None:
 
     seg = st["seg"]
 
+    if a.variant == "hidden_rigid":  # frame t's hand pixels (dilated 2 px), camera and depth
+        import cv2
+
+        from tiebot.perception.hand import hand_pixels
+
+        fs["hand_view"] = {}
+        for f in frames:
+            rec = seg.frames[f.index]
+            cam = frame_camera(seg.calibration, rec)
+            _, rc = hand_pixels(cam, rec.depth, rec.mask, rec.points, params.hand)
+            if len(rc) < params.hand.min_points:
+                continue
+            m = np.zeros((cam.height, cam.width), np.uint8)
+            m[rc[:, 0], rc[:, 1]] = 1
+            fs["hand_view"][f.index] = (cam, np.asarray(rec.depth, np.float64), cv2.dilate(m, np.ones((5, 5), np.uint8)).astype(bool))
+
     def seen_through(pos, f):
         """Vertices of ``pos`` (V, 3) where frame ``f``'s depth lies more than ``--margin`` behind them."""
         rec = seg.frames[f.index]
@@ -1301,6 +1426,7 @@ def main() -> None:
             tipv = np.nonzero(tpl.uv[:, 0] >= a.tip_u)[0]
             r.positions[tipv] = transfer(ttpl.uv, ttpl.faces, gt, tpl.uv[tipv])
         fs["prev"] = r.positions
+        fs.setdefault("positions", {})[int(f.index)] = np.array(r.positions, copy=True)
         if atlas is not None and a.atlas_grow:
             paint(f.index, r.positions)
         hu = tpl.uv[np.asarray(r.extra["held"], np.int64), 0]
@@ -1312,6 +1438,7 @@ def main() -> None:
     if a.save is not None:
         a.save.mkdir(parents=True, exist_ok=True)
         np.save(a.save / "last.npy", r.positions)
+        np.savez(a.save / "positions.npz", **{f"frame_{k:04d}": v for k, v in fs["positions"].items()})  # every fit, for per-vertex looks
         (a.save / "held.json").write_text(json.dumps(r.extra["held"]))
         if hfm.METHODS[a.method].use_keypoints:  # no retrain in a replay: the detector it started with
             shutil.copyfile(st["detector"], a.save / "detector.pt")
@@ -1332,6 +1459,10 @@ def main() -> None:
         log(f"RESULT cloud_side (frame, side-mismatched points, unexplained points): {fs['side_pulls']}")
     log("RESULT tip (frame, tip error m, tip x, true tip x, held u range): " + str([
         (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
+    if a.variant in ("held_hidden", "held_free_vote", "held_hidden_grown", "held_hidden_far"):
+        log(f"RESULT held_hidden (frame, held let go in free space, held, their u range), every call: {fs.get('free_drops', [])}")
+    if a.variant == "hidden_rigid":
+        log(f"RESULT hidden_rigid (frame, hidden by the hand and not held, their u range, seen neighbours), every fit: {fs.get('rigid', [])}")
     if a.variant == "guard_cands":
         log("RESULT guard_cands (frame, base, first fit, [redos in the guard's order], note of the one kept; "
             "a fit: (intersections, cloud->mesh m, mesh->cloud m, error m, cloud+hand controls)):")
