@@ -382,6 +382,8 @@ class HandConfig(_Strict):
                                     "the frame before (another strand hidden under a lifted part stays where it is); null: off")
     grow_hand_hidden: bool = Field(False, description="a hand already holding cloth does not start holding cloth that seen cloth hides from frame t-1's camera "
                                    "(another strand under a lifted part), only cloth the hand hides or the cloud misses")
+    free_margin: float | None = Field(None, gt=0, description="a held vertex farther than hold_radius from every hand point, where frame t-1's depth lies more "
+                                      "than this behind it (free space: nothing hid it), is let go; null: off")
 
 
 class HFMConfig(_Strict):

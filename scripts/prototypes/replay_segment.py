@@ -387,6 +387,7 @@ def main() -> None:
     ap.add_argument("--oracle-kp", action="store_true", help="with any variant: as variant oracle_keypoints")
     ap.add_argument("--oracle-set", action="store_true", help="with any variant: the hand holds the demo's own grasp (as oracle_grasp), moved by the measured hand motion")
     ap.add_argument("--oracle-seen", action="store_true", help="oracle_keypoints: only the keypoints the cloud sees (within 1 cm), the others NaN")
+    ap.add_argument("--free-distance", type=float, default=None, help="held_hidden_far: let go only free-space held vertices at least this far (m) from every hand point (default hold_radius)")
     ap.add_argument("--rigid-radius", type=float, default=0.05, help="hidden_rigid: rest radius (m) of the seen neighbourhood whose rigid motion the hidden cloth follows")
     ap.add_argument("--side-ratio", type=float, default=0.5, help="cloud_side: a point's side is the chroma at most this share as far as the other's")
     a = ap.parse_args()
@@ -677,11 +678,15 @@ def main() -> None:
             if a.variant == "held_hidden_far":  # cloth within hold_radius of the hand is kept whatever the depth says
                 from scipy.spatial import cKDTree as _T
 
-                free &= _T(motion.start).query(mesh[h])[0] >= params.hold_radius
+                free &= _T(motion.start).query(mesh[h])[0] >= (params.hold_radius if a.free_distance is None else a.free_distance)
             if free.any():
                 f = fs["frame"]
+                from scipy.spatial import cKDTree as _T
+
+                gap = _T(motion.start).query(mesh[h[free]])[0]
                 fs.setdefault("free_drops", []).append((None if f is None else f.index, int(free.sum()), len(h),
-                                                        round(float(fs["tpl"].uv[h[free], 0].min()), 2), round(float(fs["tpl"].uv[h[free], 0].max()), 2)))
+                                                        round(float(fs["tpl"].uv[h[free], 0].min()), 2), round(float(fs["tpl"].uv[h[free], 0].max()), 2),
+                                                        round(float(gap.min()), 3), round(float(gap.max()), 3)))
             if a.variant == "held_free_vote":  # kept, but they may lose the stretch check to the cloud controls
                 fs["free_held"] = h[free]
                 return h, t
@@ -1460,7 +1465,7 @@ def main() -> None:
     log("RESULT tip (frame, tip error m, tip x, true tip x, held u range): " + str([
         (int(i), round(e, 3), round(x, 3), round(tx, 3), h) for i, e, x, tx, h in zip(new.index, new.tip_error_m, new.tip_x, new.true_tip_x, new.held_u)]))
     if a.variant in ("held_hidden", "held_free_vote", "held_hidden_grown", "held_hidden_far"):
-        log(f"RESULT held_hidden (frame, held let go in free space, held, their u range), every call: {fs.get('free_drops', [])}")
+        log(f"RESULT held_hidden (frame, held let go in free space, held, their u range, their min and max distance to the hand m), every call: {fs.get('free_drops', [])}")
     if a.variant == "hidden_rigid":
         log(f"RESULT hidden_rigid (frame, hidden by the hand and not held, their u range, seen neighbours), every fit: {fs.get('rigid', [])}")
     if a.variant == "guard_cands":

@@ -247,3 +247,27 @@ def test_grow_hand_hidden_leaves_a_strand_under_seen_cloth_out_of_the_hold(world
     assert set(hand_grasp(mesh, motion, held_tip, on)[0]) == set(np.nonzero(tip | nxt)[0])
     # The first grasp (nothing held yet) is not limited.
     assert set(hand_grasp(mesh, motion, [], on)[0]) == set(np.nonzero(hidden)[0])
+
+
+def test_free_margin_lets_go_held_cloth_the_camera_saw_past_away_from_the_hand(world):
+    from tiebot.render.camera import PinholeCamera, look_at
+
+    cfg, tpl, _, rest = world
+    tip, _, hidden, _ = hidden_tip(tpl, rest)
+    held = np.nonzero(tip)[0]
+    centre = rest[tip].mean(axis=0)
+    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
+                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
+    z_tip = 1.0 - rest[tip][:, 2].mean()
+    behind = np.full((120, 160), z_tip + 0.05, np.float32)  # the camera saw 5 cm past the tip: free space
+    covered = np.full((120, 160), z_tip - 0.05, np.float32)  # something 5 cm in front of it
+    away = rest[tip] + [0.0, 0.08, 0.02]  # the hand 8 cm aside: farther than hold_radius
+    over = rest[tip] + [0.0, 0.0, 0.02]
+    hp = HFMParams().hand.model_copy(update={"free_margin": 0.02})
+    assert hp.hold_radius < 0.08
+    assert len(hand_grasp(rest, HandMotion(away, away, hidden, cam, behind), held, hp)[0]) == 0
+    # Off, or something hid the tip, or the hand is over it: held as before.
+    off = hp.model_copy(update={"free_margin": None})
+    np.testing.assert_array_equal(hand_grasp(rest, HandMotion(away, away, hidden, cam, behind), held, off)[0], held)
+    np.testing.assert_array_equal(hand_grasp(rest, HandMotion(away, away, hidden, cam, covered), held, hp)[0], held)
+    np.testing.assert_array_equal(hand_grasp(rest, HandMotion(over, over, hidden, cam, behind), held, hp)[0], held)

@@ -71,6 +71,13 @@ class HandMotion:
         z, d = self._depth_at(points)
         return d < z - margin  # NaN where it cannot be told: False
 
+    def seen_through(self, points: np.ndarray, margin: float) -> np.ndarray:
+        """(N,) whether frame t-1's depth lies more than ``margin`` m behind each point (N, 3):
+        the camera saw past it, so nothing (no hand) hid it there. False where that cannot be
+        told (no view, outside the image, no depth)."""
+        z, d = self._depth_at(points)
+        return d > z + margin  # NaN where it cannot be told: False
+
     def under_cloth(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(N,) whether what hides each point (N, 3) from frame t-1's camera (depth more than
         ``margin`` m in front of it, as :meth:`hidden`) is seen cloth rather than the hand:

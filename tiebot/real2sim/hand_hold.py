@@ -58,6 +58,10 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
     ``hold_radius`` of a hand point and within ``seen_rest`` (rest distance) of a vertex held as
     above: the seen end of a carried part, which the flow loses when it moves fast. It is not
     kept held into the next frame unless it is unseen then.
+
+    With ``free_margin``, a held vertex farther than ``hold_radius`` from every hand point is
+    let go where frame t-1's depth lies more than ``free_margin`` behind it: the camera saw past
+    it, so no hand hid it; it was unseen because the estimate had it in the wrong place.
     """
     for key in ("seen_rest", "grow_rest"):
         if getattr(params, key) is not None and rest is None:
@@ -85,6 +89,12 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         new = new[~motion.under_cloth(mesh[new], params.hidden_margin or 0.0)]
     held = np.union1d(held, new)
     held = held[unseen[held]]  # seen again: the cloud has it, the hand lets go
+    if params.free_margin is not None and len(held):
+        # Why: knot-2 frames 25-31, held vertices at u 0.88 lay 8.7 cm off, in free space (the
+        # camera saw the table behind them) and away from the hand: unseen because misplaced,
+        # yet their controls outvoted the cloud's on the strand in plain view (docs/real2sim.md).
+        free = motion.seen_through(mesh[held], params.free_margin) & (hand.query(mesh[held])[0] >= params.hold_radius)
+        held = held[~free]
     if params.seen_rest is not None and len(held):
         # Why: knot-4 frame 57, the hand moved 8.8 cm; the held tip went with it, its seen end
         # (no match left: the flow loses cloth that fast) stayed, and the tip folded over it.
