@@ -1,5 +1,6 @@
 """PROTOTYPE (not used by the pipeline): do the stage outputs on disk reproduce Table 2? Prints,
-per segment and method, the largest per-frame |error - reports/table2/frames.csv error| (m).
+per segment and method, the largest per-frame |error - reports/table2/frames.csv error| and
+both means (m).
 
     python scripts/prototypes/stored_diff.py flip-0 ring_lift-0 knot-0
 
@@ -33,8 +34,10 @@ def main(keys: list[str]) -> None:
         stored = old[old.case == case].set_index(["method", "frame"]).error_m
         for m in cfg.mesh_sequence.methods:
             seq = load_sequence(Path("data/mesh") / case, [key], m)
-            diff = [abs(vertex_error(pos, tpl, truth.frames[t].mesh_gt[0], ttpl) - stored[(m, t)]) for t, pos in sorted(seq.items())]
-            print(f"{key} {m}: {len(diff)} frames, max |error - stored| {max(diff):.2e} m")
+            err = {t: vertex_error(pos, tpl, truth.frames[t].mesh_gt[0], ttpl) for t, pos in sorted(seq.items())}
+            diff = [abs(e - stored[(m, t)]) for t, e in err.items()]
+            print(f"{key} {m}: {len(diff)} frames, max |error - stored| {max(diff):.2e} m; "
+                  f"mean {sum(err.values()) / len(err):.4f} m (stored {sum(stored[(m, t)] for t in err) / len(err):.4f})")
 
 
 if __name__ == "__main__":
