@@ -199,6 +199,9 @@ Variants:
         0.0592; held_free_vote 0.0226 / 0.0553; held_hidden_grown 0.0154 (Gauss 100 %) / 0.0592;
         held_hidden_far 0.0130 (Gauss 100 %, last frame 0.0229 -> 0.0126) / 0.0246 (the fold's
         carried tip vertices are themselves in free space and > 3 cm from the hand at frames 5, 8).
+        held_hidden_far is ``--set hand.free_margin=M`` in the library (session 42); the variant
+        stays for its log of each let-go (distance to the hand) and ``--free-distance``; run it
+        with ``--set hand.free_margin=null`` or the library lets go first and nothing is logged.
     kp_agree: where a match takes a keypoint's region, the detection is kept whole if it lies
         within ``--agree`` m of where the region's matches take the key vertex (their median
         displacement); else dropped, as the pipeline's gate does. Measured 2026-12-17 (Ours,
@@ -671,22 +674,19 @@ def main() -> None:
                 return h, t
             if not len(held):  # a new grasp: the cloth first taken
                 fs["first_grasp"] = np.array(h, copy=True)
-            z, d = motion._depth_at(mesh[h])
-            free = d > z + a.margin  # NaN (no reading) compares False: kept
+            from scipy.spatial import cKDTree as _T
+
+            free = motion.seen_through(mesh[h], a.margin)
+            gap = _T(motion.start).query(mesh[h])[0]  # each held vertex's distance to the hand, m
             if a.variant == "held_hidden_grown":  # the first grasp is kept whatever the depth says
                 free &= ~np.isin(h, fs.get("first_grasp", np.zeros(0, np.int64)))
             if a.variant == "held_hidden_far":  # cloth within hold_radius of the hand is kept whatever the depth says
-                from scipy.spatial import cKDTree as _T
-
-                free &= _T(motion.start).query(mesh[h])[0] >= (params.hold_radius if a.free_distance is None else a.free_distance)
+                free &= gap >= (params.hold_radius if a.free_distance is None else a.free_distance)
             if free.any():
                 f = fs["frame"]
-                from scipy.spatial import cKDTree as _T
-
-                gap = _T(motion.start).query(mesh[h[free]])[0]
                 fs.setdefault("free_drops", []).append((None if f is None else f.index, int(free.sum()), len(h),
                                                         round(float(fs["tpl"].uv[h[free], 0].min()), 2), round(float(fs["tpl"].uv[h[free], 0].max()), 2),
-                                                        round(float(gap.min()), 3), round(float(gap.max()), 3)))
+                                                        round(float(gap[free].min()), 3), round(float(gap[free].max()), 3)))
             if a.variant == "held_free_vote":  # kept, but they may lose the stretch check to the cloud controls
                 fs["free_held"] = h[free]
                 return h, t

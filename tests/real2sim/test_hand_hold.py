@@ -29,6 +29,16 @@ def hidden_tip(tpl, rest):
     return tip, cloud, cloud[~tip[tpl.faces[surface_samples(tpl, 3000, 0)[0]]].any(axis=1)], rest[tip] + [0.0, 0.0, 0.02]
 
 
+def camera_over(points):
+    """A 160x120 camera 1 m above the centre of ``points`` (N, 3), looking down, and their mean depth (m)."""
+    from tiebot.render.camera import PinholeCamera, look_at
+
+    centre = points.mean(axis=0)
+    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
+                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
+    return cam, 1.0 - points[:, 2].mean()
+
+
 def test_the_hand_holds_unseen_cloth_until_the_cloud_sees_it_again(world):
     cfg, tpl, _, rest = world
     hp = HFMParams().hand
@@ -81,18 +91,13 @@ def test_each_hand_moves_what_it_holds_as_one(world):
 
 
 def test_the_hand_holds_cloth_hidden_under_it_though_the_cloud_passes_near(world):
-    from tiebot.render.camera import PinholeCamera, look_at
-
     cfg, tpl, _, rest = world
     hp = HFMParams().hand
     tip = tpl.uv[:, 0] > 0.95
     cloud = cloud_of(tpl, rest)  # the cloud passes within seen_distance of every vertex
     hand0 = rest[tip] + [0.0, 0.0, 0.02]
     lift = [0.0, 0.0, 0.04]
-    centre = rest[tip].mean(axis=0)
-    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
-                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
-    z_tip = 1.0 - rest[tip][:, 2].mean()
+    cam, z_tip = camera_over(rest[tip])
     covered = np.full((120, 160), z_tip - 0.05, np.float32)  # something 5 cm above the tip's layer
     held, targets = hand_grasp(rest, HandMotion(hand0, hand0 + lift, cloud, cam, covered), [], hp)
     assert tip[held].sum() >= tip.sum() - 1 and set(held) <= set(np.nonzero(tpl.uv[:, 0] > 0.9)[0])
@@ -250,15 +255,10 @@ def test_grow_hand_hidden_leaves_a_strand_under_seen_cloth_out_of_the_hold(world
 
 
 def test_free_margin_lets_go_held_cloth_the_camera_saw_past_away_from_the_hand(world):
-    from tiebot.render.camera import PinholeCamera, look_at
-
     cfg, tpl, _, rest = world
     tip, _, hidden, _ = hidden_tip(tpl, rest)
     held = np.nonzero(tip)[0]
-    centre = rest[tip].mean(axis=0)
-    cam = PinholeCamera(np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]]), 160, 120,
-                        look_at(centre + [0, 0, 1.0], centre, [0, 1, 0]))
-    z_tip = 1.0 - rest[tip][:, 2].mean()
+    cam, z_tip = camera_over(rest[tip])
     behind = np.full((120, 160), z_tip + 0.05, np.float32)  # the camera saw 5 cm past the tip: free space
     covered = np.full((120, 160), z_tip - 0.05, np.float32)  # something 5 cm in front of it
     away = rest[tip] + [0.0, 0.08, 0.02]  # the hand 8 cm aside: farther than hold_radius

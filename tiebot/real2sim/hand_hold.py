@@ -93,7 +93,7 @@ def hand_grasp(mesh: np.ndarray, motion: HandMotion, held: np.ndarray, params: H
         # Why: knot-2 frames 25-31, held vertices at u 0.88 lay 8.7 cm off, in free space (the
         # camera saw the table behind them) and away from the hand: unseen because misplaced,
         # yet their controls outvoted the cloud's on the strand in plain view (docs/real2sim.md).
-        free = motion.seen_through(mesh[held], params.free_margin) & (hand.query(mesh[held])[0] >= params.hold_radius)
+        free = motion.seen_through(mesh[held], params.free_margin) & ~near[held]
         held = held[~free]
     if params.seen_rest is not None and len(held):
         # Why: knot-4 frame 57, the hand moved 8.8 cm; the held tip went with it, its seen end
