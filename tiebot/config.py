@@ -384,6 +384,10 @@ class HandConfig(_Strict):
                                    "(another strand under a lifted part), only cloth the hand hides or the cloud misses")
     free_margin: float | None = Field(None, gt=0, description="a held vertex farther than hold_radius from every hand point, where frame t-1's depth lies more "
                                       "than this behind it (free space: nothing hid it), is let go; null: off")
+    track_share: float | None = Field(None, gt=0, le=1, description="a hand (single-linkage cluster of frame t-1's hand points, hand_gap) whose "
+                                      "points the flow keeps fewer than this share of moves by the shift of its centroid to the nearest hand of "
+                                      "frame t within max_step, if that one has between half and twice its points (fast hands defeat the flow's "
+                                      "round trip); null: off")
 
 
 class HFMConfig(_Strict):

@@ -10,7 +10,7 @@ import pytest
 
 from tiebot.config import HandConfig
 from tiebot.io.recording import Calibration, Frame
-from tiebot.perception.hand import HandMotion, frame_hand, hand_motion
+from tiebot.perception.hand import HandMotion, frame_hand, hand_motion, point_clusters
 from tiebot.render.camera import PinholeCamera, look_at
 
 W, H, F = 640, 480, 525.0
@@ -19,16 +19,16 @@ POSE = look_at([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0])
 HAND_ROWS, HAND_COLS, SHIFT = slice(180, 260), slice(300, 380), 8
 
 
-def _frame(index: int, hand_at: int | None, rng_seed: int = 0) -> Frame:
+def _frame(index: int, hand_at: int | None, rng_seed: int = 0, hand_rows: slice = HAND_ROWS) -> Frame:
     rng = np.random.default_rng(rng_seed)
     table = rng.integers(0, 255, (H, W), dtype=np.uint8)  # textured, so the flow has something to hold
-    hand_tex = np.random.default_rng(1).integers(0, 255, (80, 80), dtype=np.uint8)
+    hand_tex = np.random.default_rng(1).integers(0, 255, (80, 80), dtype=np.uint8)[: hand_rows.stop - hand_rows.start]
     grey, depth = table.copy(), np.full((H, W), 1.0, np.float32)
     mask = np.zeros((H, W), bool)
     mask[270:290, 100:540] = True  # the cloth: a strip on the table, beside the hand
     if hand_at is not None:
         cols = slice(HAND_COLS.start + hand_at, HAND_COLS.stop + hand_at)
-        grey[HAND_ROWS, cols], depth[HAND_ROWS, cols] = hand_tex, 0.95
+        grey[hand_rows, cols], depth[hand_rows, cols] = hand_tex, 0.95
     cam = PinholeCamera(K, W, H, POSE)
     cloth, _ = cam.backproject(depth, mask=mask)
     return Frame(index, 0, np.repeat(grey[:, :, None], 3, axis=2), depth, camera_pose=POSE, mask=mask,
@@ -126,3 +126,37 @@ def test_under_cloth_tells_cloth_that_hides_a_point_from_the_hand_that_does():
     np.testing.assert_array_equal(motion.hidden(points, 0.02), [True, True, False])
     np.testing.assert_array_equal(motion.under_cloth(points, 0.02), [True, False, False])
     assert not HandMotion(hand_side, hand_side, cloth_side).under_cloth(points, 0.02).any()  # no view: cannot tell
+
+
+class _LostFlow:
+    """A flow whose round trip fails at every pixel (as on a fast, plain gripper)."""
+
+    def follow(self, grey0, grey1, px):
+        return px.astype(np.float32), np.full(len(px), 10.0)
+
+
+def test_a_hand_the_flow_loses_moves_by_its_centroid_when_track_share_is_set():
+    """The flow loses every hand point. With ``track_share`` the hand moves by the shift of its
+    centroid to the hand of frame t: 40 px at 0.95 m, 7.24 cm. A hand of which frame t shows
+    less than half (leaving the view) is not tracked: its centroid would lie elsewhere."""
+    calib = Calibration(K, W, H)
+    before, after = _frame(0, 0), _frame(1, 40)
+    assert not hand_motion(calib, before, after, HandConfig(), _LostFlow()).seen
+    raw = len(frame_hand(calib, before, HandConfig())[0])
+    tracked = hand_motion(calib, before, after, HandConfig(track_share=0.5), _LostFlow())
+    assert len(tracked.start) == raw
+    np.testing.assert_allclose(tracked.end - tracked.start, np.tile([40 / F * 0.95, 0.0, 0.0], (raw, 1)), atol=2e-3)
+    partial = _frame(1, 40, hand_rows=slice(HAND_ROWS.start + 60, HAND_ROWS.stop))  # a quarter of the hand at t
+    assert not hand_motion(calib, before, partial, HandConfig(track_share=0.5), _LostFlow()).seen
+    # A hand the flow follows is left as the flow has it.
+    followed = hand_motion(calib, before, _frame(1, SHIFT), HandConfig(track_share=0.5))
+    np.testing.assert_array_equal(followed.end, hand_motion(calib, before, _frame(1, SHIFT), HandConfig()).end)
+
+
+def test_point_clusters_parts_points_farther_apart_than_the_gap():
+    g = np.stack(np.meshgrid(np.linspace(0, 0.04, 20), np.linspace(0, 0.04, 20)), -1).reshape(-1, 2)
+    a = np.c_[g, np.full(len(g), 0.1)]
+    label = point_clusters(np.r_[a, a + [0.1, 0.0, 0.0], a + [0.0, 0.0, 0.03]], 0.05)
+    assert len(np.unique(label[: 2 * len(a)])) == 2 and len(np.unique(label[: len(a)])) == 1
+    assert (label[2 * len(a):] == label[0]).all()  # 3 cm above the first: the same cluster
+    assert point_clusters(np.zeros((0, 3)), 0.05).shape == (0,)

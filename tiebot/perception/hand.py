@@ -168,11 +168,71 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
         return none
     flow = flow or TwoWayFlow()
     p1, err = flow.follow(grey(before.color), grey(after.color), rc[:, ::-1].astype(np.float32))
-    ok = np.isfinite(err) & (err < params.flow_check)
-    x0, x1 = pts[ok], lift(cam1, p1[ok], after.depth)
-    ok = np.isfinite(x1).all(axis=1)
-    x0, x1 = x0[ok], x1[ok]
-    ok = np.linalg.norm(x1 - x0, axis=1) < params.max_step  # a flow jump onto the background
-    if ok.sum() < params.min_points:
+    x1 = np.full((len(pts), 3), np.nan)
+    ok = np.nonzero(np.isfinite(err) & (err < params.flow_check))[0]
+    x1[ok] = lift(cam1, p1[ok], after.depth)
+    with np.errstate(invalid="ignore"):
+        kept = np.isfinite(x1).all(axis=1) & (np.linalg.norm(x1 - pts, axis=1) < params.max_step)  # a flow jump onto the background
+    if params.track_share is not None:
+        x1, kept = _track_lost_hands(pts, x1, kept, hand_pixels(cam1, after.depth, after.mask, np.asarray(after.points, np.float64), params)[0], params)
+    if kept.sum() < params.min_points:
         return none
-    return HandMotion(x0[ok], x1[ok], cloth, cam0, before.depth)
+    return HandMotion(pts[kept], x1[kept], cloth, cam0, before.depth)
+
+
+def point_clusters(points: np.ndarray, gap: float) -> np.ndarray:
+    """(N,) labels 0..K-1 of the single-linkage clusters of ``points`` (N, 3) m at distance ``gap``.
+
+    Linked are the centroids of the points' cells on a grid of ``gap / 4`` (scipy's connected
+    components of their pairs within ``gap``), so two clusters closer than ``gap`` by less than a
+    cell's size may stay apart. Why the grid: a hand is thousands of pixels a few mm apart, and
+    linking them one by one took 10 s a frame on 2 cores.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        return np.zeros(0, np.int64)
+    _, cell, counts = np.unique(np.floor(points / (gap / 4.0)).astype(np.int64), axis=0, return_inverse=True, return_counts=True)
+    cell = cell.reshape(-1)
+    centres = np.stack([np.bincount(cell, points[:, k]) for k in range(3)], axis=1) / counts[:, None]
+    pairs = cKDTree(centres).query_pairs(gap, output_type="ndarray")
+    n = len(centres)
+    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)[cell]
+
+
+def _track_lost_hands(pts: np.ndarray, x1: np.ndarray, kept: np.ndarray, after: np.ndarray,
+                      params: HandConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Where frame t-1's hand points ``pts`` (H, 3) m went (``x1``, ``kept``) once each hand the flow
+    lost moves by the shift of its centroid to the nearest hand among frame t's points ``after``.
+
+    Why: the flow's round trip fails on a fast, plain hand. In the knot the gripper carrying the
+    tip moves 8-9 cm a frame at frames 43-44; the flow kept 3 % and 0 % of its points, so the
+    held tip followed the other, still hand and fell 13 cm behind. The shift of the hand's
+    centroid was 9.0 and 7.6 cm against the tip's true 9.2 and 8.3 (docs/real2sim.md). A hand is
+    lost when the flow keeps less than ``params.track_share`` of its points; its match at t is
+    the nearest hand within ``max_step``, taken only with between half and twice its points
+    (a hand that leaves the view shows a part of itself, whose centroid is elsewhere).
+    """
+    lab0 = point_clusters(pts, params.hand_gap)
+    lab1 = point_clusters(after, params.hand_gap)
+    if not len(lab1):
+        return x1, kept
+    size1 = np.bincount(lab1)
+    centre1 = np.stack([after[lab1 == c].mean(axis=0) for c in range(len(size1))])
+    x1, kept = x1.copy(), kept.copy()
+    for c in range(lab0.max() + 1):
+        mine = lab0 == c
+        n = int(mine.sum())
+        if n < params.min_points or kept[mine].mean() >= params.track_share:
+            continue
+        centre0 = pts[mine].mean(axis=0)
+        gap = np.linalg.norm(centre1 - centre0, axis=1)
+        j = int(np.argmin(gap))
+        if gap[j] > params.max_step or not 0.5 <= size1[j] / n <= 2.0:
+            continue
+        x1[mine] = pts[mine] + (centre1[j] - centre0)
+        kept[mine] = True
+    return x1, kept
