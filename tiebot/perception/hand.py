@@ -181,26 +181,14 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
 
 
 def point_clusters(points: np.ndarray, gap: float) -> np.ndarray:
-    """(N,) labels 0..K-1 of the single-linkage clusters of ``points`` (N, 3) m at distance ``gap``.
-
-    Linked are the centroids of the points' cells on a grid of ``gap / 4`` (scipy's connected
-    components of their pairs within ``gap``), so two clusters closer than ``gap`` by less than a
-    cell's size may stay apart. Why the grid: a hand is thousands of pixels a few mm apart, and
-    linking them one by one took 10 s a frame on 2 cores.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
+    """(N,) labels of the single-linkage clusters of ``points`` (N, 3) m: points within ``gap`` m
+    of another of theirs share a label (scipy's ``fclusterdata``, as :meth:`HandMotion.hands`)."""
     points = np.asarray(points, np.float64).reshape(-1, 3)
-    if len(points) == 0:
-        return np.zeros(0, np.int64)
-    _, cell, counts = np.unique(np.floor(points / (gap / 4.0)).astype(np.int64), axis=0, return_inverse=True, return_counts=True)
-    cell = cell.reshape(-1)
-    centres = np.stack([np.bincount(cell, points[:, k]) for k in range(3)], axis=1) / counts[:, None]
-    pairs = cKDTree(centres).query_pairs(gap, output_type="ndarray")
-    n = len(centres)
-    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    return connected_components(graph, directed=False)[1].astype(np.int64)[cell]
+    if len(points) < 2:
+        return np.zeros(len(points), np.int64)
+    from scipy.cluster.hierarchy import fclusterdata
+
+    return fclusterdata(points, gap, criterion="distance", method="single").astype(np.int64) - 1
 
 
 def _track_lost_hands(pts: np.ndarray, x1: np.ndarray, kept: np.ndarray, after: np.ndarray,
