@@ -52,11 +52,7 @@ class HandMotion:
         followed to 2 mm), was sheared against the rest of the carried tip, and the topology
         guard dropped the hand's controls, leaving the tip 10-17 cm behind (docs/real2sim.md).
         """
-        if len(self.start) < 2:
-            return np.zeros(len(self.start), np.int64)
-        from scipy.cluster.hierarchy import fclusterdata
-
-        label = fclusterdata(np.asarray(self.start, np.float64), gap, criterion="distance", method="single").astype(np.int64)
+        label = point_clusters(self.start, gap)
         ids, counts = np.unique(label, return_counts=True)
         real = np.isin(label, ids[counts >= min_points])
         if real.any() and not real.all():
@@ -182,7 +178,7 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
 
 def point_clusters(points: np.ndarray, gap: float) -> np.ndarray:
     """(N,) labels of the single-linkage clusters of ``points`` (N, 3) m: points within ``gap`` m
-    of another of theirs share a label (scipy's ``fclusterdata``, as :meth:`HandMotion.hands`)."""
+    of another of theirs share a label (scipy's ``fclusterdata``); :meth:`HandMotion.hands` builds on it."""
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < 2:
         return np.zeros(len(points), np.int64)
