@@ -308,11 +308,29 @@ def logger(path: Path | None):
     return log
 
 
-def segment_start(key: str, method: str, start: Path | None = None) -> dict:
+def override(params, settings: list[str]):
+    """``params`` (the segment's HFM settings) with ``--set`` values: ``KEY=VALUE`` (YAML), a dotted
+    key setting a nested one (``hand.seen_rest=0.03``)."""
+    import yaml
+
+    from tiebot.config import _deep_merge
+
+    for kv in settings:
+        key, value = kv.split("=", 1)
+        *path, leaf = key.split(".")
+        update = {leaf: yaml.safe_load(value)}
+        for k in reversed(path):
+            update = {k: update}
+        params = params.model_validate(_deep_merge(params.model_dump(), update))
+    return params
+
+
+def segment_start(key: str, method: str, start: Path | None = None, settings: list[str] = ()) -> dict:
     """What a replay of segment ``key`` for ``method`` starts from, as Table 2's run did: the
     config, template, truth, the segment's inputs, and the previous segment's last mesh and grasp
     and its detector (``detector``, a checkpoint path); with ``start``, a ``--save`` folder of a
-    replay of the previous segment, its last mesh, grasp and detector instead."""
+    replay of the previous segment, its last mesh, grasp and detector instead. ``settings``
+    (``--set``) change the HFM settings, the hand's motion among the inputs included."""
     from tiebot.cloth.template import load_template
     from tiebot.config import load
     from tiebot.eval.truth import demo_template
@@ -324,13 +342,14 @@ def segment_start(key: str, method: str, start: Path | None = None) -> dict:
     case_dir = Path("data/mesh") / spec.case
     tpl = load_template(case_dir / "align" / "template.ply")
     truth = read_recording(f"data/demo/{spec.case}.mcap")
-    seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"))
+    params = override(hfm_params(cfg, key), list(settings))
+    seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"), hand=params.hand)
     prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{method}")
     if start is not None:  # a chained replay: no stored run of the previous segment needed
-        return {"cfg": cfg, "spec": spec, "params": hfm_params(cfg, key), "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
+        return {"cfg": cfg, "spec": spec, "params": params, "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
                 "seg": seg, "frames": frames, "start": np.load(start / "last.npy"), "held": json.loads((start / "held.json").read_text()),
                 "detector": start / "detector.pt"}
-    return {"cfg": cfg, "spec": spec, "params": hfm_params(cfg, key), "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
+    return {"cfg": cfg, "spec": spec, "params": params, "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),
             "seg": seg, "frames": frames,
             "start": _load_mesh(prev_dir / ("initial.ply" if spec.index == 0 else "last.ply"), tpl),
             "held": json.loads((prev_dir / "held.json").read_text()) if spec.index else [],
@@ -1150,21 +1169,9 @@ def main() -> None:
 
         drop_before_check(hand_loses, "kh")
     log = logger(a.log)
-    st = segment_start(a.key, a.method, a.start)
+    st = segment_start(a.key, a.method, a.start, a.set)
     cfg, spec, params, tpl, truth, ttpl, frames, start, held = (
         st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "frames", "start", "held"))
-    if a.set:
-        import yaml
-
-        from tiebot.config import _deep_merge
-
-        for kv in a.set:  # a dotted key sets a nested one: hand.seen_rest=0.03
-            key, value = kv.split("=", 1)
-            *path, leaf = key.split(".")
-            update = {leaf: yaml.safe_load(value)}
-            for k in reversed(path):
-                update = {k: update}
-            params = params.model_validate(_deep_merge(params.model_dump(), update))
     if a.hidden_margin != "params":
         margin = None if a.hidden_margin == "null" else float(a.hidden_margin)
         params = params.model_copy(update={"hand": params.hand.model_copy(update={"hidden_margin": margin})})

@@ -10,7 +10,7 @@ import pytest
 
 from tiebot.config import HandConfig
 from tiebot.io.recording import Calibration, Frame
-from tiebot.perception.hand import HandMotion, frame_hand, hand_motion, point_clusters
+from tiebot.perception.hand import HandMotion, frame_hand, frame_hand_pixels, hand_motion, point_clusters
 from tiebot.render.camera import PinholeCamera, look_at
 
 W, H, F = 640, 480, 525.0
@@ -151,6 +151,24 @@ def test_a_hand_the_flow_loses_moves_by_its_centroid_when_track_share_is_set():
     # A hand the flow follows is left as the flow has it.
     followed = hand_motion(calib, before, _frame(1, SHIFT), HandConfig(track_share=0.5))
     np.testing.assert_array_equal(followed.end, hand_motion(calib, before, _frame(1, SHIFT), HandConfig()).end)
+
+
+def test_hand_motion_takes_the_frames_hand_pixels_from_its_caller():
+    """A sequence passes each frame's hand pixels on (back-projection costs about a second a
+    frame): the motion is the one computed from scratch, and the pixels given are the ones used."""
+    calib, params = Calibration(K, W, H), HandConfig(track_share=0.5)
+    before, after = _frame(0, 0), _frame(1, 40)
+    px0, px1 = frame_hand_pixels(calib, before, params), frame_hand_pixels(calib, after, params)
+    for flow in (None, _LostFlow()):
+        ref = hand_motion(calib, before, after, params, flow)
+        given = hand_motion(calib, before, after, params, flow, (px0, px1))
+        np.testing.assert_array_equal(given.start, ref.start)
+        np.testing.assert_array_equal(given.end, ref.end)
+    half = (px0[0][::2], px0[1][::2])  # half the points given: those are the ones moved
+    np.testing.assert_array_equal(hand_motion(calib, before, after, params, _LostFlow(), (half, px1)).start, half[0])
+    pts, col = frame_hand(calib, after, params, px1)
+    np.testing.assert_array_equal(pts, px1[0])
+    np.testing.assert_array_equal(col, frame_hand(calib, after, params)[1])
 
 
 def test_point_clusters_parts_points_farther_apart_than_the_gap():

@@ -129,19 +129,33 @@ def hand_pixels(camera: PinholeCamera, depth: np.ndarray, cloth_mask: np.ndarray
     return pts[near], rc[near]
 
 
-def frame_hand(calib: Calibration, frame: Frame, params: HandConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The hand's points (H, 3) m and colours (H, 3) in [0, 1] in one segmented frame.
+def frame_hand_pixels(calib: Calibration, frame: Frame, params: HandConfig) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`hand_pixels` of one segmented frame: the hand's points (H, 3) m and pixels (H, 2).
 
     Raises:
         ValueError: the frame lacks its depth, cloth mask or segmented cloud (names the frame).
     """
     if frame.mask is None or frame.points is None or frame.depth is None:
         raise ValueError(f"frame {frame.index}: no depth, cloth mask or segmented cloud (run the segment stage)")
-    pts, rc = hand_pixels(frame_camera(calib, frame), frame.depth, frame.mask, frame.points, params)
+    return hand_pixels(frame_camera(calib, frame), frame.depth, frame.mask, np.asarray(frame.points, np.float64), params)
+
+
+def frame_hand(calib: Calibration, frame: Frame, params: HandConfig,
+               pixels: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The hand's points (H, 3) m and colours (H, 3) in [0, 1] in one segmented frame.
+
+    Args:
+        pixels: the frame's :func:`frame_hand_pixels`, if already at hand (they are computed otherwise).
+
+    Raises:
+        ValueError: the frame lacks its depth, cloth mask or segmented cloud (names the frame).
+    """
+    pts, rc = pixels if pixels is not None else frame_hand_pixels(calib, frame, params)
     return pts, np.asarray(frame.color)[rc[:, 0], rc[:, 1]].astype(np.float64) / 255.0
 
 
-def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandConfig, flow: TwoWayFlow | None = None) -> HandMotion:
+def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandConfig, flow: TwoWayFlow | None = None,
+                pixels: tuple[tuple[np.ndarray, np.ndarray] | None, tuple[np.ndarray, np.ndarray] | None] = (None, None)) -> HandMotion:
     """The hand's points in ``before`` and where the flow carries them in ``after``.
 
     Args:
@@ -149,6 +163,9 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
         before, after: consecutive frames with colour, depth, cloth mask and segmented cloud.
         params: heights and distances, m.
         flow: a flow object to reuse (one is made otherwise).
+        pixels: ``before``'s and ``after``'s :func:`frame_hand_pixels` where the caller has them
+            (``None`` each: computed here). A sequence's caller passes them on from frame to frame,
+            because back-projecting a frame's depth costs about a second on CPU.
 
     Raises:
         ValueError: a frame lacks its cloth mask or segmented cloud (names the frame).
@@ -159,7 +176,7 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
     cloth = np.asarray(before.points, np.float64)
     cam0, cam1 = frame_camera(calib, before), frame_camera(calib, after)
     none = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloth, cam0, before.depth)
-    pts, rc = hand_pixels(cam0, before.depth, before.mask, cloth, params)
+    pts, rc = pixels[0] if pixels[0] is not None else hand_pixels(cam0, before.depth, before.mask, cloth, params)
     if len(pts) < params.min_points:
         return none
     flow = flow or TwoWayFlow()
@@ -170,7 +187,8 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
     with np.errstate(invalid="ignore"):
         kept = np.isfinite(x1).all(axis=1) & (np.linalg.norm(x1 - pts, axis=1) < params.max_step)  # a flow jump onto the background
     if params.track_share is not None:
-        x1, kept = _track_lost_hands(pts, x1, kept, hand_pixels(cam1, after.depth, after.mask, np.asarray(after.points, np.float64), params)[0], params)
+        after_pts = pixels[1][0] if pixels[1] is not None else hand_pixels(cam1, after.depth, after.mask, np.asarray(after.points, np.float64), params)[0]
+        x1, kept = _track_lost_hands(pts, x1, kept, after_pts, params)
     if kept.sum() < params.min_points:
         return none
     return HandMotion(pts[kept], x1[kept], cloth, cam0, before.depth)
