@@ -154,8 +154,8 @@ def test_a_hand_the_flow_loses_moves_by_its_centroid_when_track_share_is_set():
 
 
 def test_hand_motion_takes_the_frames_hand_pixels_from_its_caller():
-    """A sequence passes each frame's hand pixels on (back-projection costs about a second a
-    frame): the motion is the one computed from scratch, and the pixels given are the ones used."""
+    """A sequence passes each frame's hand pixels on (each depth is back-projected once): the
+    motion is the one computed from scratch, and the pixels given are the ones used."""
     calib, params = Calibration(K, W, H), HandConfig(track_share=0.5)
     before, after = _frame(0, 0), _frame(1, 40)
     px0, px1 = frame_hand_pixels(calib, before, params), frame_hand_pixels(calib, after, params)

@@ -165,7 +165,7 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
         flow: a flow object to reuse (one is made otherwise).
         pixels: ``before``'s and ``after``'s :func:`frame_hand_pixels` where the caller has them
             (``None`` each: computed here). A sequence's caller passes them on from frame to frame,
-            because back-projecting a frame's depth costs about a second on CPU.
+            so that each frame's depth is back-projected once (about 30 ms for 800x600 on CPU).
 
     Raises:
         ValueError: a frame lacks its cloth mask or segmented cloud (names the frame).
