@@ -43,7 +43,7 @@ def main() -> None:
     # detector of each frame, which is not stored.
     ckpt = Path("models/keypoints/initial.pt") if spec.index == 0 else case_dir / spec.prev / method / "detector.pt"
     net, npar, _ = load_checkpoint(ckpt)
-    det = KeypointDetector(net, npar, cfg.keypoints.decode, seed=cfg.seed)
+    det = KeypointDetector(net, npar, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tpl.keypoint_arclength())
     start = case_dir / "align" / "initial.ply" if spec.index == 0 else case_dir / spec.prev / method / "last.ply"
     used_err, prior_err, all_err, counts = [], [], [], []
     reasons, per_keypoint = {}, {}
