@@ -343,7 +343,7 @@ def segment_start(key: str, method: str, start: Path | None = None, settings: li
     tpl = load_template(case_dir / "align" / "template.ply")
     truth = read_recording(f"data/demo/{spec.case}.mcap")
     params = override(hfm_params(cfg, key), list(settings))
-    seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"), hand=params.hand)
+    seg, _, frames = _inputs(cfg, key, Path("data/segment"), Path("data/match"), hand_params=params.hand)
     prev_dir = case_dir / ("align" if spec.index == 0 else f"{spec.prev}/{method}")
     if start is not None:  # a chained replay: no stored run of the previous segment needed
         return {"cfg": cfg, "spec": spec, "params": params, "tpl": tpl, "truth": truth, "ttpl": demo_template(cfg, truth),

@@ -10,7 +10,7 @@ import pytest
 
 from tiebot.config import HandConfig
 from tiebot.io.recording import Calibration, Frame
-from tiebot.perception.hand import HandMotion, frame_hand, frame_hand_pixels, hand_motion, point_clusters
+from tiebot.perception.hand import FrameHands, HandMotion, frame_hand, frame_hand_pixels, hand_motion, point_clusters
 from tiebot.render.camera import PinholeCamera, look_at
 
 W, H, F = 640, 480, 525.0
@@ -169,6 +169,19 @@ def test_hand_motion_takes_the_frames_hand_pixels_from_its_caller():
     pts, col = frame_hand(calib, after, params, px1)
     np.testing.assert_array_equal(pts, px1[0])
     np.testing.assert_array_equal(col, frame_hand(calib, after, params)[1])
+
+
+def test_frame_hands_walks_a_sequence_as_the_functions_do_one_frame_at_a_time():
+    calib, params = Calibration(K, W, H), HandConfig(track_share=0.5)
+    frames = [_frame(0, 0), _frame(1, SHIFT), _frame(2, 40)]
+    seen = FrameHands(calib, frames, params)
+    for t in (1, 2):
+        m, ref = seen.motion(t), hand_motion(calib, frames[t - 1], frames[t], params)
+        np.testing.assert_array_equal(m.start, ref.start)
+        np.testing.assert_array_equal(m.end, ref.end)
+        for a, b in zip(seen.points(t), frame_hand(calib, frames[t], params)):
+            np.testing.assert_array_equal(a, b)
+    assert sorted(seen._pixels) == [1, 2]  # frame 0 is let go once frame 2 is reached
 
 
 def test_point_clusters_parts_points_farther_apart_than_the_gap():

@@ -194,6 +194,43 @@ def hand_motion(calib: Calibration, before: Frame, after: Frame, params: HandCon
     return HandMotion(pts[kept], x1[kept], cloth, cam0, before.depth)
 
 
+class FrameHands:
+    """The hand of each frame of one recording, each frame's depth back-projected once.
+
+    :func:`hand_motion` from t-1 to t needs frame t-1's hand pixels and, with ``track_share``,
+    frame t's; the detector's hand input is frame t's too. Walking a sequence forward, each
+    frame's pixels serve all three; the cache keeps frames t-1 and t only.
+
+    Args:
+        calib: the recording's intrinsics.
+        frames: the recording's segmented frames (colour, depth, cloth mask, cloud).
+        params: heights and distances, m.
+        flow: the flow object every motion reuses (one is made otherwise).
+    """
+
+    def __init__(self, calib: Calibration, frames: list[Frame], params: HandConfig, flow: TwoWayFlow | None = None):
+        self.calib, self.frames, self.params = calib, frames, params
+        self.flow = flow or TwoWayFlow()
+        self._pixels: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def pixels(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``t``'s :func:`frame_hand_pixels`: points (H, 3) m and pixels (H, 2)."""
+        if t not in self._pixels:
+            for old in [i for i in self._pixels if i < t - 1]:
+                del self._pixels[old]
+            self._pixels[t] = frame_hand_pixels(self.calib, self.frames[t], self.params)
+        return self._pixels[t]
+
+    def points(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``t``'s :func:`frame_hand`: points (H, 3) m and colours (H, 3) in [0, 1]."""
+        return frame_hand(self.calib, self.frames[t], self.params, self.pixels(t))
+
+    def motion(self, t: int) -> HandMotion:
+        """:func:`hand_motion` from frame ``t`` - 1 to ``t`` (t >= 1)."""
+        after = self.pixels(t) if self.params.track_share is not None else None
+        return hand_motion(self.calib, self.frames[t - 1], self.frames[t], self.params, self.flow, (self.pixels(t - 1), after))
+
+
 def point_clusters(points: np.ndarray, gap: float) -> np.ndarray:
     """(N,) labels of the single-linkage clusters of ``points`` (N, 3) m: points within ``gap`` m
     of another of theirs share a label (scipy's ``fclusterdata``); :meth:`HandMotion.hands` builds on it."""

@@ -43,8 +43,7 @@ from tiebot.eval.truth import demo_template, true_shape
 from tiebot.io.atomic import write_text
 from tiebot.io.recording import Recording, RecordingError, read_recording
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
-from tiebot.perception.flow import TwoWayFlow
-from tiebot.perception.hand import frame_hand, hand_motion
+from tiebot.perception.hand import FrameHands, frame_hand
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.real2sim.keypoint_retrain import KeypointTrainer
 from tiebot.real2sim.keypoint_track import DETECTED, TrackedKeypoints, held_sets, track_keypoints
@@ -121,9 +120,9 @@ def tracker(cfg: Config, test: HeldOutFrames):
     of frames 0 .. t-2."""
     hfm, seg, tpl = cfg.mesh_sequence.hfm, test.segment, test.template
     last = max(test.frames)
-    flow = TwoWayFlow()
+    seen = FrameHands(seg.calibration, seg.frames, hfm.hand)
     try:
-        motions = {t: hand_motion(seg.calibration, seg.frames[t - 1], seg.frames[t], hfm.hand, flow) for t in range(1, last + 1)}
+        motions = {t: seen.motion(t) for t in range(1, last + 1)}
     except ValueError as e:
         raise RecordingError(f"{seg.path}: {e}") from e
     shapes = [true_shape(test.truth_template, test.truth, t, tpl) for t in range(last)]

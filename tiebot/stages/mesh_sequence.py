@@ -38,8 +38,7 @@ from tiebot.io.mesh import MeshData, read_ply, write_ply
 from tiebot.io.recording import Frame, RecordingError, RecordingWriter, read_recording
 from tiebot.io.workers import process_pool
 from tiebot.nets.keypoint_train import load_checkpoint, save_checkpoint
-from tiebot.perception.flow import TwoWayFlow
-from tiebot.perception.hand import frame_hand, frame_hand_pixels, hand_motion
+from tiebot.perception.hand import FrameHands
 from tiebot.perception.keypoints import KeypointDetector, KeypointError
 from tiebot.real2sim.hfm import METHODS, FrameInput, HFMParams, cpd_step, estimate, measure, surface_samples
 from tiebot.render.camera import frame_camera
@@ -186,10 +185,11 @@ def run_method(cfg: Config, key: str, method: str, tpl: ClothTemplate, frames: l
     return table
 
 
-def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path, hands: bool = True, hand: HandConfig | None = None):
+def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path, hands: bool = True,
+            hand_params: HandConfig | None = None):
     """The segment's recording, span and :class:`FrameInput` list, checked. ``hands=False``
-    leaves out the hand's motion (seconds a frame), for a caller that does not use it; ``hand``
-    replaces the segment's hand settings (a replay that tries others)."""
+    leaves out the hand's motion (seconds a frame), for a caller that does not use it;
+    ``hand_params`` replaces the segment's hand settings (a replay that tries others)."""
     spec = cfg.mesh_sequence.segments[key]
     seg_path, match_path = Path(segment_dir) / f"{spec.case}.mcap", Path(match_dir) / f"{spec.case}.mcap"
     for p in (seg_path, match_path):
@@ -199,29 +199,18 @@ def _inputs(cfg: Config, key: str, segment_dir: Path, match_dir: Path, hands: bo
     if len(seg) != len(mt):
         raise RecordingError(f"{match_path}: {len(mt)} frames, {seg_path} has {len(seg)}")
     span = segment_frames(seg.phases, len(seg), spec.index, seg_path)
-    frames, flow = [], TwoWayFlow()
-    hp = hand or hfm_params(cfg, key).hand
-    pixels: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # frame -> its hand's points and pixels, for the next frame too
-
-    def hand_pixels_of(i: int) -> tuple[np.ndarray, np.ndarray]:
-        if i not in pixels:
-            pixels[i] = frame_hand_pixels(seg.calibration, seg.frames[i], hp)
-        return pixels[i]
-
+    frames = []
+    seen = FrameHands(seg.calibration, seg.frames, hand_params or hfm_params(cfg, key).hand)
     for t in span:
         f = seg.frames[t]
         if f.points is None or f.point_colors is None:
             raise RecordingError(f"{seg_path}: topic '/tie/points', frame {t}: no segmented cloud")
         try:
-            hand = None
-            if t > 0 and hands:
-                after = hand_pixels_of(t) if hp.track_share is not None else None
-                hand = hand_motion(seg.calibration, seg.frames[t - 1], f, hp, flow, (hand_pixels_of(t - 1), after))
+            hand = seen.motion(t) if t > 0 and hands else None
             # The detector's hand input: frame t's own hand points, by the same rule.
-            hand_points = frame_hand(seg.calibration, f, hp, hand_pixels_of(t)) if cfg.keypoints.net.hand else None
+            hand_points = seen.points(t) if cfg.keypoints.net.hand else None
         except ValueError as e:
             raise RecordingError(f"{seg_path}: {e}") from e
-        pixels.pop(t - 1, None)
         # The matches start in frame t-1: its camera saw their points (hfm.visible_layer).
         eye = frame_camera(seg.calibration, seg.frames[t - 1]).pose[:3, 3] if t > 0 else None
         frames.append(FrameInput(t, f.points.astype(np.float64), f.point_colors.astype(np.float64) / 255.0, mt.frames[t].matches, hand,
