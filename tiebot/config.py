@@ -399,6 +399,9 @@ class HFMConfig(_Strict):
     visible_layer: bool = Field(False, description="a match point takes a vertex of the face the camera sees there (the first face of the "
                                 "last estimate on the ray from the camera through the point, if within match_radius of it), else none; "
                                 "false: the nearest vertex, which at a fold or crossing may lie on the layer under the one seen")
+    static_matches: float | None = Field(None, gt=0, description="m: a frame with no hand in view whose matches' 95th-percentile "
+                                         "displacement is under this is also fitted without them, and that fit is kept where its "
+                                         "Chamfer distance is lower (still matches pin cloth the estimate misplaced); null: off")
     keypoint_radius: float = Field(0.02, gt=0, description="region pulled by a key vertex (rest distance)")
     keypoint_max_jump: float = Field(0.12, gt=0, description="detections farther than this from the last estimate are dropped")
     keypoint_max_turn: float = Field(0.6, gt=0, description="rad: detected frames turned further from the estimate's are used for position only")

@@ -31,6 +31,8 @@ from tiebot.nets.keypoint_train import load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.stages.keypoint_table import load_test_set
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def laterate(points: np.ndarray, p: np.ndarray, start: np.ndarray, sigma: float, floor: float,
              power: float, scale: float) -> np.ndarray:
@@ -65,7 +67,7 @@ def main() -> None:
         for t in test.frames:
             net, params, _ = load_checkpoint(folder / f"iterative_{t:04d}.pt")
             (pts, col), true, seen = test.clouds[t], test.truths[t], test.seen[t]
-            kp, out = KeypointDetector(net, params, cfg.keypoints.decode, seed=cfg.seed).predict(pts, col)
+            kp, out = KeypointDetector(net, params, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie_arc()).predict(pts, col)
             base = pose_errors(kp.poses, true)
             for j in range(5):
                 row = dict(dir=folder.name if folder.name != "table3" else str(folder), frame=t, k=j, seen=bool(seen[j]),

@@ -44,6 +44,8 @@ from tiebot.perception.keypoints import KeypointDetector
 from tiebot.stages.keypoint_table import test_frames
 from tiebot.stages.keypoints import frame_cloud
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def decode_mode(points, prob, normal, direction, params, radius):
     """Poses (K, 4, 4) from the top points near the densest top point of each keypoint."""
@@ -110,7 +112,7 @@ def main() -> None:
     rows = []
     for t, (cloud, colours), true in table3_test_set(cfg):
         net, _, _ = load_checkpoint(Path(f"models/keypoints/table3/iterative_{t:04d}.pt"))
-        kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode).predict(cloud, colours)
+        kp, arr = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, keypoint_arc=tie_arc()).predict(cloud, colours)
         variants = {"base": kp.poses, "chord": chord_sign(kp.poses)}
         for r in (0.01, 0.015, 0.02, 0.03):
             variants[f"geom{r}"] = geometric_axes(kp.poses, cloud, r)

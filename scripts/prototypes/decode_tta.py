@@ -36,6 +36,8 @@ from tiebot.nets.keypoint_train import centre, load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector, sample_cloud
 from tiebot.stages.keypoint_table import load_test_set
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 class _Resampled(KeypointDetector):
     """The pipeline's detector, sampling its points from a random start drawn from ``seed``."""
@@ -49,7 +51,7 @@ def decode_once(net, params, dec, pts, col, yaw, seed):
     pipeline's first point when None), turned back."""
     c = centre(pts)
     R = Rotation.from_rotvec([0.0, 0.0, yaw]).as_matrix()
-    det = KeypointDetector(net, params, dec) if seed is None else _Resampled(net, params, dec, seed=seed)
+    det = KeypointDetector(net, params, dec, keypoint_arc=tie_arc()) if seed is None else _Resampled(net, params, dec, seed=seed, keypoint_arc=tie_arc())
     kp, _ = det.predict((pts - c) @ R.T + c, col)
     poses = kp.poses.copy()
     poses[:, :3, 3] = (poses[:, :3, 3] - c) @ R + c

@@ -25,6 +25,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import numpy as np, torch
 from scipy.cluster.hierarchy import fclusterdata
 from decode_modes import table3_test_set
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def main():
     from tiebot.config import load
@@ -71,7 +73,7 @@ def main():
     for t, (cloud, col), true in table3_test_set(cfg):
         if t == T:
             for name, n in (("pipeline", base), (f"hands seen at t-1, share {share}", net)):
-                kp, _ = KeypointDetector(n, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed).predict(cloud, col)
+                kp, _ = KeypointDetector(n, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie_arc()).predict(cloud, col)
                 e = pose_errors(kp.poses, true)
                 print(f"RESULT frame {T} {name}: pos {e['position'].round(3)} mean {e['position'].mean():.4f} | z {e['z'].round(1)} mean {e['z'].mean():.1f} | x {e['x'].round(1)} mean {e['x'].mean():.1f}")
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ from tiebot.real2sim.keypoint_data import Shapes, render_clouds
 from tiebot.stages.keypoint_table import load_test_set
 from tiebot.stages.keypoints import recording_camera
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -48,7 +50,7 @@ def main() -> None:
     means = {}
     for t in test.frames:
         net, net_params, _ = load_checkpoint(a.dir / f"iterative_{t:04d}.pt")
-        det = KeypointDetector(net, net_params, cfg.keypoints.decode, seed=cfg.seed)
+        det = KeypointDetector(net, net_params, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie_arc())
         shape = true_shape(test.truth_template, truth, t, tpl)
         clouds = render_clouds(tpl, Shapes(shape[None], np.full((1, 1, 3), np.nan)), recording_camera(truth), params, 4096, cfg.render, seed=5)
         seen = cKDTree(test.clouds[t][0]).query(shape)[0] < 0.01

@@ -48,6 +48,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def make(args) -> None:
     from tiebot.cloth.template import load_template
@@ -135,7 +137,7 @@ def fit(args) -> None:
         torch.manual_seed(0)
         net = KeypointNet(net_config(net_params)).to(dev)
     # Inference on pre-sampled clouds: the detector samples nothing when N == points.
-    det = KeypointDetector(net, net_params, cfg.keypoints.decode, dev)
+    det = KeypointDetector(net, net_params, cfg.keypoints.decode, dev, keypoint_arc=tie_arc())
 
     def report(line: str) -> None:
         print(line, flush=True)

@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -47,8 +49,8 @@ def main() -> None:
     cfg, spec, params, tpl, truth, ttpl, seg, frames, start, held = (
         st[k] for k in ("cfg", "spec", "params", "tpl", "truth", "ttpl", "seg", "frames", "start", "held"))
     net, _, _ = load_checkpoint(st["detector"])
-    det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)
-    det0 = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed)  # the stored run's
+    det = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie_arc())
+    det0 = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie_arc())  # the stored run's
     trainer = KeypointTrainer(cfg, tpl, recording_camera(seg))
     sim = ClothSim(tpl, cfg.tie_material, cfg.sim, device=cfg.device)
     samples = surface_samples(tpl, 4000, seed=cfg.seed)

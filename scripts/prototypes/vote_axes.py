@@ -33,6 +33,8 @@ from tiebot.eval.keypoints import pose_errors
 from tiebot.nets.keypoint_train import load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector, decode
 from tiebot.stages.keypoint_table import visible_keypoints
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 DECODES = (("vote", 16.0), ("vote", 1.0), ("top", 16.0))
 
@@ -49,7 +51,7 @@ for t, cloud, true in table3_test_set(cfg):
             print(f"skipping {method} at frame {t}: no {path}")
             continue
         net, _, _ = load_checkpoint(path)
-        _, out = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed).predict(*cloud)  # one forward pass
+        _, out = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tie_arc()).predict(*cloud)  # one forward pass
         for axes, power in DECODES:
             dec = cfg.keypoints.decode.model_copy(update={"axes": axes, "axis_power": power})
             kp = decode(out["points"], out["prob"], out["normal"], out["direction"], dec, (out["vote_z"], out["vote_x"]))

@@ -19,6 +19,8 @@ from tiebot.nets.keypoint_train import load_checkpoint
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.stages.keypoint_table import load_test_set
 
+from proto_common import tie_arc  # noqa: E402 (this folder is first on sys.path when run as a script)
+
 
 def main() -> None:
     cfg = load("params.yaml")
@@ -30,7 +32,7 @@ def main() -> None:
         pts = np.asarray(pts, np.float64)
         true, seen = test.truths[t], test.seen[t]
         for pos in ("top", "vote"):
-            det = KeypointDetector(net, params, cfg.keypoints.decode.model_copy(update={"position": pos}), seed=cfg.seed)
+            det = KeypointDetector(net, params, cfg.keypoints.decode.model_copy(update={"position": pos}), seed=cfg.seed, keypoint_arc=tie_arc())
             kp, _ = det.predict(pts, col)
             off_cloud = cKDTree(pts).query(kp.poses[:, :3, 3])[0]
             err = np.linalg.norm(kp.poses[:, :3, 3] - true[:, :3, 3], axis=1)

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 from tiebot.perception.hand import HandMotion
 from tiebot.real2sim.hfm import (METHODS, FrameInput, HFMParams, chamfer, cloud_controls, estimate, hfm_step,
-                                 inextensible_controls, match_controls,
+                                 inextensible_controls, match_controls, static_frame,
                                  surface_points, surface_samples)
 
 
@@ -131,6 +131,48 @@ def test_a_keypoint_on_matched_cloth_is_not_used(world):
         moved[gate] = float(np.linalg.norm(r.positions[kv] - rest[kv]))
         assert r.keypoints_used == (4 if gate else 5), (gate, r.keypoints_used, r.extra["guard"])
     assert moved[True] < 0.003 and moved[False] > 0.015, moved
+
+
+def test_static_frame_needs_no_hand_in_view_and_matches_that_barely_move():
+    p0 = np.random.default_rng(0).uniform(-0.3, 0.3, (50, 3))
+    still = np.c_[np.zeros((50, 4)), p0, p0 + 0.001]  # 1.7 mm each
+    moving = still.copy()
+    moving[:5, 7:10] += 0.05  # 10 % of them move 5 cm: the 95th percentile sees them
+    no_hand = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), p0)
+    hand = HandMotion(p0[:3], p0[:3], p0)
+    frame = lambda m, h: FrameInput(1, p0, np.zeros_like(p0), m, h)  # noqa: E731
+    assert static_frame(frame(still, no_hand), 0.005)
+    assert not static_frame(frame(still, no_hand), 0.001)
+    assert not static_frame(frame(moving, no_hand), 0.005)
+    assert not static_frame(frame(still, hand), 0.005)  # a hand in view may be about to move the cloth
+    assert not static_frame(frame(still, None), 0.005)  # the hand not known: no claim
+    assert not static_frame(frame(None, no_hand), 0.005)
+    assert not static_frame(frame(still, no_hand), None)  # off
+
+
+def test_still_matches_give_way_where_the_fit_without_them_explains_the_cloud_better(world):
+    """The narrow end (u > 0.6) truly lies up to 4 cm aside (the cloud and the detector say so),
+    but still matches hold the estimate's end in place: a slide the matches keep. In a frame with
+    no hand in view, ``static_matches`` also fits the frame without them and keeps that fit,
+    whose Chamfer distance is lower; with a hand in view, or off, the matches hold the end."""
+    _, tpl, sim, rest = world
+    kv, u = tpl.keypoints[4], tpl.uv[:, 0]
+    truth = rest + 0.04 * np.clip((u - 0.6) / 0.15, 0.0, 1.0)[:, None] * [0.0, 1.0, 0.0]
+    poses = keypoint_poses(truth, tpl.faces, tpl.uv, tpl.keypoints)
+    held = np.nonzero(u > 0.6)[0][::3]
+    matches = np.c_[np.zeros((len(held), 4)), rest[held], rest[held]]
+    cloud = cloud_of(tpl, truth)
+    no_hand = HandMotion(np.zeros((0, 3)), np.zeros((0, 3)), cloud)
+    far_hand = HandMotion(np.array([[0.0, 0.5, 0.3]]), np.array([[0.0, 0.5, 0.3]]), cloud)  # in view, holding nothing
+    sw = replace(METHODS["ours"], keep_topology=False)
+    moved, notes = {}, {}
+    for name, limit, hand in (("static", 0.005, no_hand), ("off", None, no_hand), ("hand in view", 0.005, far_hand)):
+        params = HFMParams(settle_steps=40, max_strain=None, static_matches=limit)
+        r = list(estimate(sim, tpl, [FrameInput(1, cloud, np.zeros((3000, 3)), matches, hand)], rest, sw, params,
+                          detect=lambda p, c: poses))[0]
+        moved[name], notes[name] = float(r.positions[kv, 1] - rest[kv, 1]), r.extra["guard"]
+    assert moved["static"] > 0.03 and abs(moved["off"]) < 0.005 and abs(moved["hand in view"]) < 0.005, moved
+    assert notes["static"] == "still matches left out" and notes["off"] == "", notes
 
 
 def test_a_keypoint_on_cloth_the_cloud_does_not_see_is_not_used(world):

@@ -591,6 +591,18 @@ class FrameInput:
     eye: np.ndarray | None = None  # the camera centre (3,) m at frame t-1, for ``visible_layer``; None: unknown
 
 
+def static_frame(frame: FrameInput, limit: float | None) -> bool:
+    """Whether ``frame`` is one that ``hfm.static_matches`` also fits without its matches: no
+    hand in view (its motion is known and shows no hand) and the 95th percentile of its matches'
+    displacements under ``limit`` (m). Such matches only say "stay"; pinned, they hold cloth
+    that the estimate misplaced earlier (a slide along the tie) against the cloud and keypoint
+    terms, which can move it back. ``limit`` None: never."""
+    if limit is None or frame.matches is None or len(frame.matches) == 0 or frame.hand is None or frame.hand.seen:
+        return False
+    m = np.asarray(frame.matches, np.float64)
+    return bool(np.percentile(np.linalg.norm(m[:, 7:10] - m[:, 4:7], axis=1), 95) < limit)
+
+
 def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switches: Switches, params: HFMParams,
              detect=None, retrain=None, samples=None, retrains_done: int = 0, held: np.ndarray = ()):
     """Fit the mesh to each of ``frames`` (:class:`FrameInput`) in turn, from ``start`` (V, 3),
@@ -625,7 +637,7 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         if params.visible_layer and f.eye is not None:
             matches = visible_layer(prev, tpl.faces, matches, f.eye, params.match_radius)
 
-        def fit():
+        def fit(matches=matches):
             """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
             # Hand points go only where the frames carry them (keypoints.net.hand): any other
             # detector keeps the two-argument call.
@@ -643,6 +655,14 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
 
         y, nc, nk, cloud_verts, n, note = fit()
         dist = chamfer(cloud, y, tpl.faces, samples)
+        if static_frame(f, params.static_matches):
+            # Still matches only say "stay", and pinned they hold cloth the estimate misplaced
+            # earlier: the fit without them is kept where it explains the cloud better.
+            alt = fit(None)
+            alt_dist = chamfer(cloud, alt[0], tpl.faces, samples)
+            if alt_dist[0] < dist[0]:
+                (y, nc, nk, cloud_verts, n, note), dist = alt, alt_dist
+                note = "; ".join(x for x in (note, "still matches left out") if x)
         redone = False
         if dist[0] > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
             retrain(prev)  # backtrack to Y_{t-1}: shapes near it, warm-started detector
