@@ -402,6 +402,9 @@ class HFMConfig(_Strict):
     static_matches: float | None = Field(None, gt=0, description="m: a frame with no hand in view whose matches' 95th-percentile "
                                          "displacement is under this is also fitted without them, and that fit is kept where its "
                                          "Chamfer distance is lower (still matches pin cloth the estimate misplaced); null: off")
+    static_gain: float = Field(0.0, ge=0, lt=1, description="share: with static_matches, the fit without matches is kept only where "
+                               "its Chamfer distance is lower by more than this share of the fit with them (a slightly lower "
+                               "Chamfer mean is not a smaller error: docs/real2sim.md, \"The settled fold\")")
     keypoint_radius: float = Field(0.02, gt=0, description="region pulled by a key vertex (rest distance)")
     keypoint_max_jump: float = Field(0.12, gt=0, description="detections farther than this from the last estimate are dropped")
     keypoint_max_turn: float = Field(0.6, gt=0, description="rad: detected frames turned further from the estimate's are used for position only")

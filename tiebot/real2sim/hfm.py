@@ -637,8 +637,9 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         if params.visible_layer and f.eye is not None:
             matches = visible_layer(prev, tpl.faces, matches, f.eye, params.match_radius)
 
-        def fit(matches=matches):
-            """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``."""
+        def fit(pins=matches):
+            """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``;
+            ``pins``: the matches that pull (None: none), while the keypoints stay gated by all."""
             # Hand points go only where the frames carry them (keypoints.net.hand): any other
             # detector keeps the two-argument call.
             seen = (cloud, f.colours) if f.hand_points is None else (cloud, f.colours, f.hand_points)
@@ -647,9 +648,9 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
                 kp = gate_keypoints(prev, tpl, kp, matches, params, cloud if switches.gate_unseen else None)
-            y = hfm_step(sim, tpl, prev, matches, kp, switches, params, cloud, samples, hand=hand)
+            y = hfm_step(sim, tpl, prev, pins, kp, switches, params, cloud, samples, hand=hand)
             if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
-                y, n, note = _guard(sim, tpl, prev, matches, kp, switches, params, y, prev_n, cloud, samples, hand)
+                y, n, note = _guard(sim, tpl, prev, pins, kp, switches, params, y, prev_n, cloud, samples, hand)
                 return (*y, n, note)
             return (*y, None, "")
 
@@ -657,10 +658,12 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         dist = chamfer(cloud, y, tpl.faces, samples)
         if static_frame(f, params.static_matches):
             # Still matches only say "stay", and pinned they hold cloth the estimate misplaced
-            # earlier: the fit without them is kept where it explains the cloud better.
+            # earlier: the fit without them is kept where it explains the cloud better. The
+            # keypoints stay gated by them (where matches see the cloth the detector is worst).
+            # A margin on the gain: a slightly lower Chamfer mean is not a smaller error.
             alt = fit(None)
             alt_dist = chamfer(cloud, alt[0], tpl.faces, samples)
-            if alt_dist[0] < dist[0]:
+            if alt_dist[0] < (1.0 - params.static_gain) * dist[0]:
                 (y, nc, nk, cloud_verts, n, note), dist = alt, alt_dist
                 note = "; ".join(x for x in (note, "still matches left out") if x)
         redone = False
