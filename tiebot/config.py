@@ -399,7 +399,8 @@ class HFMConfig(_Strict):
     visible_layer: bool = Field(False, description="a match point takes a vertex of the face the camera sees there (the first face of the "
                                 "last estimate on the ray from the camera through the point, if within match_radius of it), else none; "
                                 "false: the nearest vertex, which at a fold or crossing may lie on the layer under the one seen")
-    static_matches: float | None = Field(None, gt=0, description="m: a frame with no hand in view whose matches' 95th-percentile "
+    static_matches: float | None = Field(None, gt=0, description="m: a frame right after a hand lets go (held cloth at t-1, none at "
+                                         "t, no hand in view) whose matches' 95th-percentile "
                                          "displacement is under this is also fitted without them, and that fit is kept where its "
                                          "Chamfer distance is lower (still matches pin cloth the estimate misplaced); null: off")
     static_gain: float = Field(0.0, ge=0, lt=1, description="share: with static_matches, the fit without matches is kept only where "

@@ -30,7 +30,7 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-RESULT = re.compile(r"RESULT (\S+) (\S+) variant=\S+: error mean ([0-9.]+) m \(stored ([0-9.]+);")
+RESULT = re.compile(r"RESULT (\S+) (\S+) variant=\S+(?: --set \S+)*: error mean ([0-9.]+) m \(stored ([0-9.]+);")
 REPLAY = Path(__file__).with_name("replay_segment.py")
 
 

@@ -1457,7 +1457,7 @@ def main() -> None:
         pd.DataFrame(rows).to_csv(a.save / "frames.csv", index=False)
     new = pd.DataFrame(rows).set_index("frame")
     old = stored_errors(spec.case, new.index)
-    log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
+    log(f"RESULT {a.key} {a.method} variant={a.variant or 'none'}{''.join(' --set ' + x for x in a.set)}: error mean {new.error_m.mean():.4f} m (stored {old[a.method].mean():.4f}; "
         f"no_kp {old['no_kp'].mean():.4f}, no_lf {old['no_lf'].mean():.4f}); last frame {new.error_m.iloc[-1]:.4f} "
         f"(stored {old[a.method].iloc[-1]:.4f}); Gauss {100 * new.gauss_ok.mean():.0f} %; max intersections {new.intersections.max()}")
     log("RESULT per frame (frame, new, stored, held, guard): " + str([(int(i), round(float(e), 3), round(float(o), 3), int(h), g)

@@ -154,8 +154,9 @@ def test_still_matches_give_way_where_the_fit_without_them_explains_the_cloud_be
     """The narrow end (u > 0.6) truly lies up to 4 cm aside (the cloud and the detector say so),
     but still matches hold the estimate's end in place: a slide the matches keep. In a frame with
     no hand in view, ``static_matches`` also fits the frame without them and keeps that fit,
-    whose Chamfer distance is lower; with a hand in view, or off, or with a margin
-    (``static_gain``) the gain does not clear, the matches hold the end."""
+    whose Chamfer distance is lower, if a hand has just let go (it held a vertex at t-1); with a
+    hand in view, or off, or with no hold before, or with a margin (``static_gain``) the gain
+    does not clear, the matches hold the end."""
     _, tpl, sim, rest = world
     kv, u = tpl.keypoints[4], tpl.uv[:, 0]
     truth = rest + 0.04 * np.clip((u - 0.6) / 0.15, 0.0, 1.0)[:, None] * [0.0, 1.0, 0.0]
@@ -167,15 +168,17 @@ def test_still_matches_give_way_where_the_fit_without_them_explains_the_cloud_be
     far_hand = HandMotion(np.array([[0.0, 0.5, 0.3]]), np.array([[0.0, 0.5, 0.3]]), cloud)  # in view, holding nothing
     sw = replace(METHODS["ours"], keep_topology=False)
     moved, notes = {}, {}
-    cases = (("static", 0.005, no_hand, 0.0), ("off", None, no_hand, 0.0), ("hand in view", 0.005, far_hand, 0.0),
-             ("margin", 0.005, no_hand, 0.99))  # a 99 % lower Chamfer distance: out of reach
-    for name, limit, hand, gain in cases:
+    let_go = [int(np.argmin(u))]  # the wide tip, held at t-1: out of view at t, the hand let go
+    cases = (("static", 0.005, no_hand, 0.0, let_go), ("off", None, no_hand, 0.0, let_go),
+             ("hand in view", 0.005, far_hand, 0.0, let_go), ("never held", 0.005, no_hand, 0.0, ()),
+             ("margin", 0.005, no_hand, 0.99, let_go))  # a 99 % lower Chamfer distance: out of reach
+    for name, limit, hand, gain, held in cases:
         params = HFMParams(settle_steps=40, max_strain=None, static_matches=limit, static_gain=gain)
         r = list(estimate(sim, tpl, [FrameInput(1, cloud, np.zeros((3000, 3)), matches, hand)], rest, sw, params,
-                          detect=lambda p, c: poses))[0]
+                          detect=lambda p, c: poses, held=held))[0]
         moved[name], notes[name] = float(r.positions[kv, 1] - rest[kv, 1]), r.extra["guard"]
-    assert moved["static"] > 0.03 and all(abs(moved[k]) < 0.005 for k in ("off", "hand in view", "margin")), moved
-    assert notes["static"] == "still matches left out" and notes["off"] == notes["margin"] == "", notes
+    assert moved["static"] > 0.03 and all(abs(moved[k]) < 0.005 for k in ("off", "hand in view", "never held", "margin")), moved
+    assert notes["static"] == "still matches left out" and notes["off"] == notes["never held"] == notes["margin"] == "", notes
 
 
 def test_a_keypoint_on_cloth_the_cloud_does_not_see_is_not_used(world):

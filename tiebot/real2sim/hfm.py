@@ -596,7 +596,8 @@ def static_frame(frame: FrameInput, limit: float | None) -> bool:
     hand in view (its motion is known and shows no hand) and the 95th percentile of its matches'
     displacements under ``limit`` (m). Such matches only say "stay"; pinned, they hold cloth
     that the estimate misplaced earlier (a slide along the tie) against the cloud and keypoint
-    terms, which can move it back. ``limit`` None: never."""
+    terms, which can move it back. ``limit`` None: never. (:func:`estimate` asks this only of a
+    frame right after a hand let go: before any hold the estimate is the alignment's.)"""
     if limit is None or frame.matches is None or len(frame.matches) == 0 or frame.hand is None or frame.hand.seen:
         return False
     m = np.asarray(frame.matches, np.float64)
@@ -629,6 +630,7 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         cloud = np.asarray(f.points, np.float64)
         flags = []
         hand = None
+        released = len(held) > 0  # held cloth at t-1: if nothing is held at t, a hand let go
         if switches.use_hand and f.hand is not None:
             held, targets = hand_grasp(prev, f.hand, held, params.hand, tpl.vertices)
             hand = (held, targets)
@@ -656,10 +658,12 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
 
         y, nc, nk, cloud_verts, n, note = fit()
         dist = chamfer(cloud, y, tpl.faces, samples)
-        if static_frame(f, params.static_matches):
+        if released and len(held) == 0 and static_frame(f, params.static_matches):
             # Still matches only say "stay", and pinned they hold cloth the estimate misplaced
             # earlier: the fit without them is kept where it explains the cloud better. The
             # keypoints stay gated by them (where matches see the cloth the detector is worst).
+            # Only right after a release: the slide is cloth a hand carried out of view, and
+            # before any hold the alignment's estimate is right (knot-0 frame 4 lost 1.3 mm).
             # A margin on the gain: a slightly lower Chamfer mean is not a smaller error.
             alt = fit(None)
             alt_dist = chamfer(cloud, alt[0], tpl.faces, samples)
@@ -676,7 +680,7 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         res = measure(tpl, f.index, y, cloud, samples, t0, distances=dist, intersections=n, controls=nc, keypoints_used=nk, retrained=redone)
         if res.chamfer > params.chamfer_threshold:
             flags.append(f"Chamfer {res.chamfer:.4f} m above the threshold {params.chamfer_threshold} m")
-        if nc == 0 and nk == 0 and len(cloud_verts) == 0:
+        if nc == 0 and nk == 0 and len(cloud_verts) == 0 and "still matches left out" not in note:
             flags.append("nothing to pull the mesh by (no matches, no keypoints)")
         res.flag = "; ".join(flags)
         res.extra["retrains"] = retrains
