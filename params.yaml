@@ -201,7 +201,7 @@ mesh_sequence:          # stages mesh_align, mesh_sequence, real2sim_table (HFM;
     max_controls: 40
     max_displacement: 0.15
     visible_layer: false  # a match takes a vertex of the face the camera sees at its point, not the nearest (the layer under it at a fold). 3 draws (means, m): fold-0 0.0407 -> 0.0346, ring_lift-0 0.0143 -> 0.0163, flip-0 0.0087 = 0.0087, knot 0.0349 -> 0.0360: off (docs/real2sim.md)
-    static_matches: 0.005  # m: a frame right after a hand lets go (held cloth at t-1, none at t, no hand in view) whose matches move less than this (95th percentile) is also fitted without them, and that fit is kept where its Chamfer distance is lower (by static_gain): still matches pin cloth the estimate slid. Pipeline (Table 2, Ours): fold 0.0207 -> 0.0166, knot 0.0273 -> 0.0270, flip and ring_lift unchanged (docs/real2sim.md, "The settled fold")
+    static_matches: 0.005  # m: a frame right after a hand lets go (held cloth at t-1, none at t, no hand in view) whose matches move less than this (95th percentile) is also fitted without them, and that fit is kept where its Chamfer distance is lower (by static_gain): still matches pin cloth the estimate slid. Pipeline (Table 2, Ours): fold 0.0207 -> 0.0166, knot 0.0273 -> 0.0270, flip and ring_lift unchanged; fold-0's five replay draws a wash, mean 0.0256 -> 0.0258 (docs/real2sim.md, "The settled fold")
     static_gain: 0.15  # share: the fit without matches is kept only where its Chamfer distance is lower by more than this (flip-0 frame 16: 8 % lower and 1 mm worse; fold-0 frame 25: 32 % lower)
     keypoint_radius: 0.02
     keypoint_max_jump: 0.12
