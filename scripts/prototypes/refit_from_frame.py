@@ -6,8 +6,8 @@ settled fold: docs/real2sim.md, "The settled fold is a slide the matches hold").
 
 Modes (words joined by '-'): ``stored`` the stored detector, ``retrain`` one retrained near
 Y_{t0-1} (warm start, cached in /tmp/refit_<key>_<t0>.pt), ``nogate`` keypoints not gated by
-the matches, ``nofm`` the w/o FM switches (no matches), ``static`` ``hfm.static_matches`` 0.005,
-``r<m>`` another ``keypoint_radius``.
+the matches, ``nofm`` the w/o FM switches (no matches), ``static`` ``hfm.static_matches`` 0.005
+(params.yaml's since session 46), ``nostatic`` it off, ``r<m>`` another ``keypoint_radius``.
 """
 import sys, json, dataclasses
 from pathlib import Path
@@ -56,7 +56,7 @@ def main():
         sw = dataclasses.replace(METHODS["no_fm" if "nofm" in mode else "ours"], gate_keypoints="nogate" not in mode)
         p = params
         if "static" in mode:
-            p = params.model_copy(update={"static_matches": 0.005})
+            p = params.model_copy(update={"static_matches": None if "nostatic" in mode else 0.005})
         if "-r" in mode:
             p = dataclasses.replace(params, keypoint_radius=float(mode.split("-r")[1])) if dataclasses.is_dataclass(params) else params.model_copy(update={"keypoint_radius": float(mode.split("-r")[1])})
         errs, used, ch = [], [], []

@@ -639,9 +639,8 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
         if params.visible_layer and f.eye is not None:
             matches = visible_layer(prev, tpl.faces, matches, f.eye, params.match_radius)
 
-        def fit(pins=matches):
-            """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``;
-            ``pins``: the matches that pull (None: none), while the keypoints stay gated by all."""
+        def detected():
+            """The current detector's keypoints for frame t, gated by all its matches (None: none)."""
             # Hand points go only where the frames carry them (keypoints.net.hand): any other
             # detector keeps the two-argument call.
             seen = (cloud, f.colours) if f.hand_points is None else (cloud, f.colours, f.hand_points)
@@ -650,14 +649,21 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
                 flags.append("no keypoints detected")
             if kp is not None and switches.gate_keypoints and switches.use_matches:
                 kp = gate_keypoints(prev, tpl, kp, matches, params, cloud if switches.gate_unseen else None)
+            return kp
+
+        def fit(kp, pins=matches):
+            """``(Y_t, matches, keypoints, cloud controls used, intersections or None, guard note)``
+            from keypoints ``kp``; ``pins``: the matches that pull (None: none)."""
             y = hfm_step(sim, tpl, prev, pins, kp, switches, params, cloud, samples, hand=hand)
             if switches.keep_topology and ((kp is not None and y[2] > 0) or len(y[3]) > 0):
                 y, n, note = _guard(sim, tpl, prev, pins, kp, switches, params, y, prev_n, cloud, samples, hand)
                 return (*y, n, note)
             return (*y, None, "")
 
-        y, nc, nk, cloud_verts, n, note = fit()
+        kp = detected()
+        y, nc, nk, cloud_verts, n, note = fit(kp)
         dist = chamfer(cloud, y, tpl.faces, samples)
+        unpinned = False  # the fit kept is the one without matches
         if released and len(held) == 0 and static_frame(f, params.static_matches):
             # Still matches only say "stay", and pinned they hold cloth the estimate misplaced
             # earlier: the fit without them is kept where it explains the cloud better. The
@@ -665,22 +671,22 @@ def estimate(sim: ClothSim, tpl: ClothTemplate, frames, start: np.ndarray, switc
             # Only right after a release: the slide is cloth a hand carried out of view, and
             # before any hold the alignment's estimate is right (knot-0 frame 4 lost 1.3 mm).
             # A margin on the gain: a slightly lower Chamfer mean is not a smaller error.
-            alt = fit(None)
+            alt = fit(kp, None)
             alt_dist = chamfer(cloud, alt[0], tpl.faces, samples)
             if alt_dist[0] < (1.0 - params.static_gain) * dist[0]:
-                (y, nc, nk, cloud_verts, n, note), dist = alt, alt_dist
+                (y, nc, nk, cloud_verts, n, note), dist, unpinned = alt, alt_dist, True
                 note = "; ".join(x for x in (note, "still matches left out") if x)
         redone = False
         if dist[0] > params.chamfer_threshold and uses_kp and retrain is not None and retrains < params.max_retrains:
             retrain(prev)  # backtrack to Y_{t-1}: shapes near it, warm-started detector
             retrains += 1
-            redone = True
-            y, nc, nk, cloud_verts, n, note = fit()
+            redone, unpinned = True, False
+            y, nc, nk, cloud_verts, n, note = fit(detected())
             dist = chamfer(cloud, y, tpl.faces, samples)
         res = measure(tpl, f.index, y, cloud, samples, t0, distances=dist, intersections=n, controls=nc, keypoints_used=nk, retrained=redone)
         if res.chamfer > params.chamfer_threshold:
             flags.append(f"Chamfer {res.chamfer:.4f} m above the threshold {params.chamfer_threshold} m")
-        if nc == 0 and nk == 0 and len(cloud_verts) == 0 and "still matches left out" not in note:
+        if nc == 0 and nk == 0 and len(cloud_verts) == 0 and not unpinned:
             flags.append("nothing to pull the mesh by (no matches, no keypoints)")
         res.flag = "; ".join(flags)
         res.extra["retrains"] = retrains
