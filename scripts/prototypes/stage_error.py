@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 
 
-def main() -> None:
+def score(root: Path, case: str, segments: list[str], method: str = "ours", params: Path = Path("params.yaml")) -> dict:
+    """Per-frame error (m) and Gauss-code matches of ``root/<case>/<segment>/<method>``, frame 0 left out."""
     from tiebot.cloth.template import load_template
     from tiebot.config import load
     from tiebot.eval.mesh_error import same_crossings, vertex_error
@@ -32,6 +33,22 @@ def main() -> None:
     from tiebot.io.recording import read_recording
     from tiebot.stages.real2sim_table import load_sequence
 
+    cfg = load(params)
+    truth = read_recording(Path("data/demo") / f"{case}.mcap")
+    ttpl = demo_template(cfg, truth)
+    tpl = load_template(root / case / "align" / "template.ply")
+    seq = load_sequence(root / case, segments, method)
+    frames = sorted(t for t in seq if t > 0)
+    err = [vertex_error(seq[t], tpl, truth.frames[t].mesh_gt[0], ttpl) for t in frames]
+    ok = [same_crossings(seq[t], tpl, truth.frames[t].mesh_gt[0], ttpl) for t in frames]
+    retrained = []
+    for key in segments:
+        rows = pd.read_csv(root / case / key / method / "frames.csv")
+        retrained += rows.loc[rows.retrained.astype(bool), "frame"].tolist()
+    return {"frames": frames, "error": err, "gauss": ok, "retrained": retrained}
+
+
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("case")
     ap.add_argument("segments", help="comma-separated segment keys, e.g. knot-3 or knot-0,knot-1")
@@ -39,23 +56,11 @@ def main() -> None:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--params", type=Path, default=Path("params.yaml"))
     args = ap.parse_args()
-
-    cfg = load(args.params)
-    truth = read_recording(Path("data/demo") / f"{args.case}.mcap")
-    ttpl = demo_template(cfg, truth)
-    segments = args.segments.split(",")
     for root in args.roots:
-        tpl = load_template(root / args.case / "align" / "template.ply")
-        seq = load_sequence(root / args.case, segments, args.method)
-        frames = sorted(t for t in seq if t > 0)
-        err = [vertex_error(seq[t], tpl, truth.frames[t].mesh_gt[0], ttpl) for t in frames]
-        ok = [same_crossings(seq[t], tpl, truth.frames[t].mesh_gt[0], ttpl) for t in frames]
-        retrained = []
-        for key in segments:
-            rows = pd.read_csv(root / args.case / key / args.method / "frames.csv")
-            retrained += rows.loc[rows.retrained.astype(bool), "frame"].tolist()
-        print(f"{root}: mean {np.mean(err):.4f} last {err[-1]:.4f} gauss {np.mean(ok):.0%} "
-              f"retrained {retrained} | " + " ".join(f"{e:.3f}" for e in err))
+        r = score(root, args.case, args.segments.split(","), args.method, args.params)
+        err = r["error"]
+        print(f"{root}: mean {np.mean(err):.4f} last {err[-1]:.4f} gauss {np.mean(r['gauss']):.0%} "
+              f"retrained {r['retrained']} | " + " ".join(f"{e:.3f}" for e in err))
 
 
 if __name__ == "__main__":
