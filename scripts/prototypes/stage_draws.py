@@ -90,6 +90,7 @@ def main() -> None:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="the variant arm's params (dotted keys)")
     ap.add_argument("--base-set", action="append", default=[], metavar="KEY=VALUE", help="the base arm's params")
+    ap.add_argument("--no-base", action="store_true", help="run the variant arm only (the base arm's runs are known)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("/tmp/stage_draws"))
     args = ap.parse_args()
@@ -106,7 +107,7 @@ def main() -> None:
     upto = whole[: whole.index(args.segments[-1]) + 1]
 
     jobs = [(arm, s, arm_params(base, s, args.method, items))
-            for s in args.seeds for arm, items in (("base", args.base_set), ("variant", args.set))]
+            for s in args.seeds for arm, items in (("base", args.base_set), ("variant", args.set)) if arm == "variant" or not args.no_base]
     with ThreadPoolExecutor(args.jobs) as pool:
         roots = list(pool.map(lambda j: run_chain(args.segments, case, args.work / f"{j[0]}-s{j[1]}", j[2]), jobs))
 
@@ -120,6 +121,8 @@ def main() -> None:
         means[arm, s] = float(np.mean(full["error"]))
         print(f"| {s} | {arm} | {np.mean(chain['error']):.4f} | {means[arm, s]:.4f} | {100 * np.mean(full['gauss']):.0f} | "
               f"{chain['retrained']} |")
+    if args.no_base:
+        return
     diffs = [1000 * (means["variant", s] - means["base", s]) for s in args.seeds]
     print("variant - base, whole case (mm): " + ", ".join(f"{d:+.1f}" for d in diffs) + f"; mean {np.mean(diffs):+.1f}")
 

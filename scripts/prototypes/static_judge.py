@@ -11,7 +11,9 @@ how far its five key vertices lie from the detections (mean and median).
     python scripts/prototypes/static_judge.py s3 /tmp/sdf/base-s3/out /tmp/sdf/variant-s3/out 3
 
 Measured 2026-12-25 (session 47, seeds 1-5): the median picks the better fit in 5 of 5, the mean
-in 4 of 5 (docs/real2sim.md, "The settled fold").
+in 4 of 5; but the same judge inside `estimate`, with the stage's own retrain seeds, picked right
+in 2 of 5, no better than the Chamfer rule: one retrain draw decides (docs/real2sim.md, "The
+settled fold").
 """
 import sys
 from pathlib import Path
