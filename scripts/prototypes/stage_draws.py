@@ -32,7 +32,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).parent))
-from stage_error import score  # noqa: E402 (this folder on sys.path)
+from stage_error import case_truth, score  # noqa: E402 (this folder on sys.path)
 
 
 def _assign(tree: dict, dotted: str, value) -> None:
@@ -114,13 +114,14 @@ def main() -> None:
     print(f"\n{args.method}, {case}, chain {' '.join(args.segments)}; base {args.base_set or 'params.yaml'}, variant {args.set}")
     print("| seed | arm | chain mean (m) | whole case to the chain's end (m) | Gauss % | retrained frames |")
     print("|---|---|---|---|---|---|")
+    truth, truth_tpl = case_truth(case)
     means: dict[tuple[str, int], float] = {}
     for (arm, s, _), root in zip(jobs, roots):
-        chain = score(root, case, args.segments, args.method)
-        full = score(root, case, upto, args.method)
-        means[arm, s] = float(np.mean(full["error"]))
-        print(f"| {s} | {arm} | {np.mean(chain['error']):.4f} | {means[arm, s]:.4f} | {100 * np.mean(full['gauss']):.0f} | "
-              f"{chain['retrained']} |")
+        rows, retrained = score(root, case, upto, args.method, truth, truth_tpl)
+        chain = rows[rows.segment.isin(args.segments)]
+        means[arm, s] = float(rows.error_m.mean())
+        print(f"| {s} | {arm} | {chain.error_m.mean():.4f} | {means[arm, s]:.4f} | {100 * rows.gauss_ok.astype(bool).mean():.0f} | "
+              f"{[t for t in retrained if t in set(chain.frame)]} |")
     if args.no_base:
         return
     diffs = [1000 * (means["variant", s] - means["base", s]) for s in args.seeds]

@@ -20,32 +20,32 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 
-def score(root: Path, case: str, segments: list[str], method: str = "ours", params: Path = Path("params.yaml")) -> dict:
-    """Per-frame error (m) and Gauss-code matches of ``root/<case>/<segment>/<method>``, frame 0 left out."""
-    from tiebot.cloth.template import load_template
+def case_truth(case: str, params: Path = Path("params.yaml")):
+    """The demo's truth recording of ``case`` and its template (read once, shared by every folder scored)."""
     from tiebot.config import load
-    from tiebot.eval.mesh_error import same_crossings, vertex_error
     from tiebot.eval.truth import demo_template
     from tiebot.io.recording import read_recording
-    from tiebot.stages.real2sim_table import load_sequence
 
-    cfg = load(params)
     truth = read_recording(Path("data/demo") / f"{case}.mcap")
-    ttpl = demo_template(cfg, truth)
+    return truth, demo_template(load(params), truth)
+
+
+def score(root: Path, case: str, segments: list[str], method: str, truth, truth_tpl) -> tuple[pd.DataFrame, list[int]]:
+    """Table 2's per-frame rows (``real2sim_table.frame_errors``) of ``root/<case>/<segment>/<method>``,
+    frame 0 left out, with the segment of each frame; and the retrained frames."""
+    from tiebot.cloth.template import load_template
+    from tiebot.stages.real2sim_table import frame_errors, load_sequence
+
     tpl = load_template(root / case / "align" / "template.ply")
-    seq = load_sequence(root / case, segments, method)
-    frames = sorted(t for t in seq if t > 0)
-    err = [vertex_error(seq[t], tpl, truth.frames[t].mesh_gt[0], ttpl) for t in frames]
-    ok = [same_crossings(seq[t], tpl, truth.frames[t].mesh_gt[0], ttpl) for t in frames]
-    retrained = []
-    for key in segments:
-        rows = pd.read_csv(root / case / key / method / "frames.csv")
-        retrained += rows.loc[rows.retrained.astype(bool), "frame"].tolist()
-    return {"frames": frames, "error": err, "gauss": ok, "retrained": retrained}
+    rows = pd.DataFrame(frame_errors(case, method, tpl, load_sequence(root / case, segments, method), truth, truth_tpl))
+    rows = rows[rows.frame > 0].reset_index(drop=True)
+    logs = {key: pd.read_csv(root / case / key / method / "frames.csv") for key in segments}
+    rows["segment"] = rows.frame.map({int(t): key for key, log in logs.items() for t in log.frame})
+    retrained = [int(t) for log in logs.values() for t in log.loc[log.retrained.astype(bool), "frame"]]
+    return rows, retrained
 
 
 def main() -> None:
@@ -56,11 +56,12 @@ def main() -> None:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--params", type=Path, default=Path("params.yaml"))
     args = ap.parse_args()
+    truth, truth_tpl = case_truth(args.case, args.params)
     for root in args.roots:
-        r = score(root, args.case, args.segments.split(","), args.method, args.params)
-        err = r["error"]
-        print(f"{root}: mean {np.mean(err):.4f} last {err[-1]:.4f} gauss {np.mean(r['gauss']):.0%} "
-              f"retrained {r['retrained']} | " + " ".join(f"{e:.3f}" for e in err))
+        rows, retrained = score(root, args.case, args.segments.split(","), args.method, truth, truth_tpl)
+        err = rows.error_m
+        print(f"{root}: mean {err.mean():.4f} last {err.iloc[-1]:.4f} gauss {rows.gauss_ok.astype(bool).mean():.0%} "
+              f"retrained {retrained} | " + " ".join(f"{e:.3f}" for e in err))
 
 
 if __name__ == "__main__":

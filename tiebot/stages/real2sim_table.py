@@ -52,6 +52,18 @@ def load_sequence(case_dir: Path, segments: list[str], method: str) -> dict[int,
     return out
 
 
+def frame_errors(case: str, method: str, tpl: ClothTemplate, seq: dict[int, np.ndarray], truth, truth_tpl: ClothTemplate) -> list[dict]:
+    """Table 2's rows for one method's sequence (frame -> vertices on ``tpl``): per frame the
+    mean per-vertex error (m, by UV) and whether the midline's Gauss code equals the truth's
+    (None for a template that is not a tie)."""
+    rows = []
+    for t, pos in sorted(seq.items()):
+        gt = truth.frames[t].mesh_gt[0]
+        rows.append({"case": case, "method": method, "frame": t, "error_m": vertex_error(pos, tpl, gt, truth_tpl),
+                     "gauss_ok": same_crossings(pos, tpl, gt, truth_tpl) if tpl.name == "tie" else None})
+    return rows
+
+
 def _overlay(frame, cam, renderer, tpl: ClothTemplate, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The RGB frame with the estimated mesh drawn over it (front and back in the render
     colours), and the pixels (N, 2) (u, v) of the mesh and of the frame's tie."""
@@ -134,10 +146,7 @@ def run(cfg: Config, demo_dir: Path = Path("data/demo"), segment_dir: Path = Pat
         tpl = load_template(case_dir / "align" / "template.ply")
         seqs = {m: load_sequence(case_dir, segments, m) for m in methods}
         for m, seq in seqs.items():
-            for t, pos in sorted(seq.items()):
-                gt = truth.frames[t].mesh_gt[0]
-                rows.append({"case": case, "method": m, "frame": t, "error_m": vertex_error(pos, tpl, gt, ttpl),
-                             "gauss_ok": same_crossings(pos, tpl, gt, ttpl) if tpl.name == "tie" else None})
+            rows += frame_errors(case, m, tpl, seq, truth, ttpl)
         per_case_frames[case] = (tpl, seqs, truth)
     frames = pd.DataFrame(rows)
     table = frames.groupby(["case", "method"]).agg(error_m=("error_m", "mean"), gauss_share=("gauss_ok", "mean")).reset_index()
