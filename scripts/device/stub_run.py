@@ -2,6 +2,8 @@
 them: OpenCV (hand motions are precomputed) and the MCAP stack (no recording is read).
 
     python3 scripts/device/stub_run.py benchmarks/hfm_speed.py --inputs flip.npz --device cuda
+
+Other device drivers import :func:`stub` for their own list (``kp_paper.py``: Open3D alone).
 """
 import importlib.abc
 import importlib.machinery
@@ -30,8 +32,11 @@ class _Stub(types.ModuleType):
 
 
 class _Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    def __init__(self, names=STUB):
+        self.names = tuple(names)
+
     def find_spec(self, name, path=None, target=None):
-        if any(name == s or name.startswith(s + ".") for s in STUB) or name == "google":
+        if any(name == s or name.startswith(s + ".") for s in self.names) or (name == "google" and "google.protobuf" in self.names):
             return importlib.machinery.ModuleSpec(name, self, is_package=True)
         return None
 
@@ -42,6 +47,12 @@ class _Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         pass
 
 
-sys.meta_path.insert(0, _Finder())
-sys.argv = sys.argv[1:]
-runpy.run_path(sys.argv[0], run_name="__main__")
+def stub(names=STUB) -> None:
+    """Make ``import NAME`` (and its submodules) give an inert stand-in for each of ``names``."""
+    sys.meta_path.insert(0, _Finder(names))
+
+
+if __name__ == "__main__":
+    stub()
+    sys.argv = sys.argv[1:]
+    runpy.run_path(sys.argv[0], run_name="__main__")

@@ -1,0 +1,34 @@
+#!/bin/bash
+# Packs what the `device` image lacks for the keypoint stages (scripts/device/kp_paper.py) into
+# three parts, one per `run` call (64 MiB with the ~12 MB working tree): .gpu/r1 and .gpu/r2
+# (<= 50 MB each: warp-lang 1.19 unpacked, the wheels, PyBullet's stripped module) and .gpu/r3
+# (Warp's CPU compiler, warp-clang.so, xz, ~20 MB; Newton builds its model and the labels' BVH
+# queries run with CPU kernels) plus the knot demo's inputs (~21 MB). .gpu/ must be
+# git-excluded (.git/info/exclude), or the working tree carries it.
+#   WHEELS: cp312 wheels of warp-lang 1.19, newton 1.8, mcap, mcap-protobuf-support,
+#     mcap-ros2-support, foxglove-schemas-protobuf, protobuf, zstandard, lz4, pydantic (+core,
+#     annotated_types, typing_*), plyfile, pygeodesic (`pip download --no-deps --only-binary=:all:
+#     --python-version 3.12 --platform manylinux2014_x86_64 ...`), and the fpsample sdist (no
+#     cp312 wheel: built there with g++).
+#   PYBULLET_WHEEL: PyPI has no cp312 build in this workplace's index: build one from the sdist
+#     with Python 3.12 and numpy 2 (`pip wheel --no-deps --no-build-isolation pybullet==3.2.7`,
+#     ~6 min on 2 cores); only its module is carried, stripped (108 MB -> 8 MB, 2.4 MB xz).
+#   bash scripts/device/kp_bundle.sh WHEELS PYBULLET_WHEEL
+# Then, each call within 30 s of the last (a machine stays warm 30 s), see kp_install.sh:
+#   run carry [.gpu/r3]: bash scripts/device/kp_install.sh 1
+#   run carry [.gpu/r1]: bash scripts/device/kp_install.sh 2
+#   run carry [.gpu/r2]: bash scripts/device/kp_install.sh 3 && <the stage, kp_paper.py>
+set -e
+WHEELS=$1; PYB=$2
+rm -rf .gpu/bundle .gpu/r1 .gpu/r2 .gpu/r3 && mkdir -p .gpu/bundle/files .gpu/r1 .gpu/r2 .gpu/r3/data
+(cd .gpu/bundle/files && unzip -q "$WHEELS"/warp_lang-*.whl && xz -T2 -6 -c warp/bin/warp-clang.so > ../../r3/warp-clang.so.xz \
+  && rm -rf warp/bin/warp-clang.so warp/examples warp/tests)
+for w in "$WHEELS"/*.whl; do case $(basename "$w") in warp_lang-*|open3d*) ;; *) cp "$w" .gpu/bundle/files/ ;; esac; done
+cp "$WHEELS"/fpsample-*.tar.gz .gpu/bundle/files/
+mkdir -p .gpu/bundle/pyb && (cd .gpu/bundle/pyb && unzip -q "$PYB" 'pybullet.cpython-*.so' && strip pybullet.cpython-*.so && mv pybullet.cpython-*.so ../files/)
+rm -rf .gpu/bundle/pyb
+(cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 50000000 bundle.txz part.)
+mv .gpu/bundle/part.aa .gpu/r1/ && mv .gpu/bundle/part.ab .gpu/r2/
+cp data/templates/tie.ply .gpu/r3/data/ && cp data/demo/knot.mcap .gpu/r3/data/demo_knot.mcap && cp data/segment/knot.mcap .gpu/r3/data/segment_knot.mcap
+rm -rf .gpu/bundle
+du -sh .gpu/r1 .gpu/r2 .gpu/r3

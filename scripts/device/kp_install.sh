@@ -1,0 +1,30 @@
+#!/bin/bash
+# Device calls 1-3 of scripts/device/kp_bundle.sh's parts: 1 and 2 copy their part to /tmp/w
+# (the machine keeps /tmp while warm), 3 joins the bundle, installs it into /tmp/site, builds
+# fpsample, lays out the knot inputs under /tmp/w/in and checks the imports. Then:
+#   export PYTHONPATH=/tmp/site:$PWD; python3 scripts/device/kp_paper.py keypoints --cases knot \
+#     --templates /tmp/w/in/templates --truth /tmp/w/in/demo --input /tmp/w/in/segment --models /tmp/w/models ...
+set -e
+mkdir -p /tmp/w
+case $1 in
+1) cp .gpu/r3/warp-clang.so.xz /tmp/w/ && mkdir -p /tmp/w/in/templates /tmp/w/in/demo /tmp/w/in/segment \
+     && cp .gpu/r3/data/tie.ply /tmp/w/in/templates/ && cp .gpu/r3/data/demo_knot.mcap /tmp/w/in/demo/knot.mcap \
+     && cp .gpu/r3/data/segment_knot.mcap /tmp/w/in/segment/knot.mcap && ls -la /tmp/w /tmp/w/in/*; exit 0 ;;
+2) cp .gpu/r1/part.aa /tmp/w/ && ls -la /tmp/w; exit 0 ;;
+3) ;;
+*) echo "usage: kp_install.sh 1|2|3" >&2; exit 2 ;;
+esac
+REPO=$PWD
+cp .gpu/r2/part.ab /tmp/w/
+cd /tmp/w && cat part.aa part.ab | xz -d | tar xf - && cd files
+mkdir -p /tmp/site && cp -r warp warp_lang-*.dist-info /tmp/site/
+xz -dc /tmp/w/warp-clang.so.xz > /tmp/site/warp/bin/warp-clang.so
+cp pybullet.cpython-*.so /tmp/site/
+python3 -m pip install -q --no-deps --no-index --no-compile --target /tmp/site *.whl 2>&1 | tail -3
+tar xzf fpsample-*.tar.gz && cd fpsample-*/
+EXT=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
+mkdir -p /tmp/site/fpsample && cp src/fpsample/__init__.py /tmp/site/fpsample/
+g++ -O3 -std=c++17 -shared -fPIC -DVERSION_INFO=1.0.2 $(PYTHONPATH=/tmp/site python3 -m pybind11 --includes) src/lib.cpp -o /tmp/site/fpsample/_fpsample$EXT
+cd "$REPO"
+nvidia-smi -L
+PYTHONPATH=/tmp/site:$PWD python3 -c "import warp as wp, newton, fpsample, pybullet, mcap, pygeodesic, pydantic; wp.init(); print('cuda devices', wp.get_cuda_device_count(), newton.__version__, pybullet.isNumpyEnabled())"
