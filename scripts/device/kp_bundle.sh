@@ -3,11 +3,11 @@
 # three parts, one per `run` call (64 MiB with the ~12 MB working tree): .gpu/r1 and .gpu/r2
 # (<= 50 MB each: warp-lang 1.19 unpacked, the wheels, PyBullet's stripped module) and .gpu/r3
 # (Warp's CPU compiler, warp-clang.so, xz, ~20 MB; Newton builds its model and the labels' BVH
-# queries run with CPU kernels) plus the knot demo's inputs (~21 MB). .gpu/ must be
+# queries run with CPU kernels) plus the knot demo's inputs and the real tie1 folder (~28 MB). .gpu/ must be
 # git-excluded (.git/info/exclude), or the working tree carries it.
 #   WHEELS: cp312 wheels of warp-lang 1.19, newton 1.8, mcap, mcap-protobuf-support,
 #     mcap-ros2-support, foxglove-schemas-protobuf, protobuf, zstandard, lz4, pydantic (+core,
-#     annotated_types, typing_*), plyfile, pygeodesic (`pip download --no-deps --only-binary=:all:
+#     annotated_types, typing_*), plyfile, pygeodesic, trimesh (`pip download --no-deps --only-binary=:all:
 #     --python-version 3.12 --platform manylinux2014_x86_64 ...`), and the fpsample sdist (no
 #     cp312 wheel: built there with g++).
 #   PYBULLET_WHEEL: PyPI has no cp312 build in this workplace's index: build one from the sdist
@@ -29,6 +29,6 @@ mkdir -p .gpu/bundle/pyb && (cd .gpu/bundle/pyb && unzip -q "$PYB" 'pybullet.cpy
 rm -rf .gpu/bundle/pyb
 (cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 50000000 bundle.txz part.)
 mv .gpu/bundle/part.aa .gpu/r1/ && mv .gpu/bundle/part.ab .gpu/r2/
-cp data/templates/tie.ply .gpu/r3/data/ && cp data/demo/knot.mcap .gpu/r3/data/demo_knot.mcap && cp data/segment/knot.mcap .gpu/r3/data/segment_knot.mcap
+cp -r ../shared/data/tiebot-web/tie1 .gpu/r3/data/ && cp data/templates/tie.ply .gpu/r3/data/ && cp data/demo/knot.mcap .gpu/r3/data/demo_knot.mcap && cp data/segment/knot.mcap .gpu/r3/data/segment_knot.mcap
 rm -rf .gpu/bundle
 du -sh .gpu/r1 .gpu/r2 .gpu/r3
