@@ -13,13 +13,18 @@
 #   PYBULLET_WHEEL: PyPI has no cp312 build in this workplace's index: build one from the sdist
 #     with Python 3.12 and numpy 2 (`pip wheel --no-deps --no-build-isolation pybullet==3.2.7`,
 #     ~6 min on 2 cores); only its module is carried, stripped (108 MB -> 8 MB, 2.4 MB xz).
-#   bash scripts/device/kp_bundle.sh WHEELS PYBULLET_WHEEL
+#   INITIAL (optional): an initial detector to start Table 3 from (e.g. models/keypoints/initial.pt).
+#   bash scripts/device/kp_bundle.sh WHEELS PYBULLET_WHEEL [INITIAL]
 # Then, each call within 30 s of the last (a machine stays warm 30 s), see kp_install.sh:
 #   run carry [.gpu/r3]: bash scripts/device/kp_install.sh 1
 #   run carry [.gpu/r1]: bash scripts/device/kp_install.sh 2
-#   run carry [.gpu/r2]: bash scripts/device/kp_install.sh 3 && <the stage, kp_paper.py>
+#   run carry [.gpu/r2]: bash scripts/device/kp_install.sh 3 && <a tiny kp_paper.py run: the first CUDA compile>
+#   run: <the stage, kp_paper.py keypoint_table --templates /tmp/w/in/templates --truth /tmp/w/in/demo
+#        --input /tmp/w/in/segment --models /tmp/w/models --reports /tmp/w/reports --set train.lr=0.003
+#        net.points=1024 eval.frames=4 eval.real=/tmp/w/in/tie1>, then copy reports to $OUT
+# (The paper's lr 1e-4 undertrains our net: docs/keypoints.md, "The training budget".)
 set -e
-WHEELS=$1; PYB=$2
+WHEELS=$1; PYB=$2; INITIAL=$3
 rm -rf .gpu/bundle .gpu/r1 .gpu/r2 .gpu/r3 && mkdir -p .gpu/bundle/files .gpu/r1 .gpu/r2 .gpu/r3/data
 (cd .gpu/bundle/files && unzip -q "$WHEELS"/warp_lang-*.whl && xz -T2 -6 -c warp/bin/warp-clang.so > ../../r3/warp-clang.so.xz \
   && rm -rf warp/bin/warp-clang.so warp/examples warp/tests)
@@ -30,5 +35,6 @@ rm -rf .gpu/bundle/pyb
 (cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 50000000 bundle.txz part.)
 mv .gpu/bundle/part.aa .gpu/r1/ && mv .gpu/bundle/part.ab .gpu/r2/
 cp -r ../shared/data/tiebot-web/tie1 .gpu/r3/data/ && cp data/templates/tie.ply .gpu/r3/data/ && cp data/demo/knot.mcap .gpu/r3/data/demo_knot.mcap && cp data/segment/knot.mcap .gpu/r3/data/segment_knot.mcap
+if [ -n "$INITIAL" ]; then cp "$INITIAL" .gpu/r3/initial.pt; fi
 rm -rf .gpu/bundle
 du -sh .gpu/r1 .gpu/r2 .gpu/r3
