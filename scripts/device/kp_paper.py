@@ -60,19 +60,25 @@ def _closest(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), face: wp.array(dt
     uv[i] = wp.vec2(q.u, q.v)
 
 
-def warp_closest_faces(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`tiebot.cloth.keypoint_frames.closest_faces` by Warp on the CPU: nearest triangle
-    (N,) and barycentric weights (N, 3) of each point, in the triangle's vertex order."""
+def _mesh_query(kernel, vertices: np.ndarray, faces: np.ndarray, queries: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``kernel`` (mesh, queries, face out, uv out) on the CPU over a Warp mesh of the
+    triangles; face (N,) and the barycentric weights (N, 3) in the triangle's vertex order."""
     with wp.ScopedDevice("cpu"):
         mesh = wp.Mesh(points=wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3),
                        indices=wp.array(np.asarray(faces, np.int32).ravel(), dtype=wp.int32))
-        pts = wp.array(np.asarray(points, np.float32), dtype=wp.vec3)
-        face = wp.zeros(len(points), dtype=wp.int32)
-        uv = wp.zeros(len(points), dtype=wp.vec2)
-        wp.launch(_closest, dim=len(points), inputs=[mesh.id, pts, face, uv])
+        q = wp.array(np.ascontiguousarray(queries, np.float32), dtype=dtype)
+        face = wp.zeros(len(queries), dtype=wp.int32)
+        uv = wp.zeros(len(queries), dtype=wp.vec2)
+        wp.launch(kernel, dim=len(queries), inputs=[mesh.id, q, face, uv])
         u, v = uv.numpy().astype(np.float64).T
     # Warp's point is u * a + v * b + (1 - u - v) * c (wp.mesh_eval_position).
     return face.numpy().astype(np.int64), np.c_[u, v, 1.0 - u - v]
+
+
+def warp_closest_faces(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tiebot.cloth.keypoint_frames.closest_faces` by Warp: nearest triangle (N,) and
+    barycentric weights (N, 3) of each point."""
+    return _mesh_query(_closest, vertices, faces, points, wp.vec3)
 
 
 @wp.kernel
@@ -87,17 +93,9 @@ def _first_hit(mesh: wp.uint64, rays: wp.array(dtype=wp.spatial_vector), face: w
 
 
 def warp_cast_first_hits(vertices: np.ndarray, faces: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`tiebot.render.ground_truth.cast_first_hits` by Warp on the CPU: first triangle hit
-    by each ray (N, 6) (-1 on a miss) and the barycentric weights (N, 3) of the hit."""
-    with wp.ScopedDevice("cpu"):
-        mesh = wp.Mesh(points=wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3),
-                       indices=wp.array(np.asarray(faces, np.int32).ravel(), dtype=wp.int32))
-        r = wp.array(np.ascontiguousarray(rays, np.float32), dtype=wp.spatial_vector)
-        face = wp.zeros(len(rays), dtype=wp.int32)
-        uv = wp.zeros(len(rays), dtype=wp.vec2)
-        wp.launch(_first_hit, dim=len(rays), inputs=[mesh.id, r, face, uv])
-        u, v = uv.numpy().astype(np.float64).T
-    return face.numpy().astype(np.int64), np.c_[u, v, 1.0 - u - v]
+    """:func:`tiebot.render.ground_truth.cast_first_hits` by Warp: first triangle hit by each ray
+    (N, 6) (-1 on a miss) and the barycentric weights (N, 3) of the hit."""
+    return _mesh_query(_first_hit, vertices, faces, rays, wp.spatial_vector)
 
 
 _open3d_closest_faces, _open3d_cast_first_hits = keypoint_frames.closest_faces, ground_truth.cast_first_hits
