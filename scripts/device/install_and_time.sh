@@ -3,20 +3,9 @@
 # build fpsample, then time one keypoint retrain (training on the saved clouds; simulation on
 # CUDA) and HFM on CUDA (the first run compiles the kernels: minutes). Logs and tables go to $OUT.
 set -e
-REPO=$PWD
 export PYTHONUNBUFFERED=1
 cp .gpu/r2/part.ab /tmp/w/
-cd /tmp/w && cat part.aa part.ab | xz -d | tar xf - && cd files
-mkdir -p /tmp/site && cp -r warp warp_lang-*.dist-info /tmp/site/
-# Newton 1.8 builds its model with CPU kernels (colouring, vertex adjacency): Warp's CPU compiler,
-# carried by the third call (.gpu/r3), goes back beside warp.so.
-xz -dc /tmp/w/warp-clang.so.xz > /tmp/site/warp/bin/warp-clang.so
-python3 -m pip install -q --no-deps --no-index --no-compile --target /tmp/site *.whl 2>&1 | tail -3
-tar xzf fpsample-1.0.2.tar.gz && cd fpsample-1.0.2
-EXT=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
-mkdir -p /tmp/site/fpsample && cp src/fpsample/__init__.py /tmp/site/fpsample/
-g++ -O3 -std=c++17 -shared -fPIC -DVERSION_INFO=1.0.2 $(PYTHONPATH=/tmp/site python3 -m pybind11 --includes) src/lib.cpp -o /tmp/site/fpsample/_fpsample$EXT
-cd $REPO
+bash scripts/device/site_install.sh
 F=/tmp/w/files
 export PYTHONPATH=/tmp/site:$PWD
 nvidia-smi -L

@@ -1,7 +1,7 @@
 #!/bin/bash
 # Packs what the `device` image lacks for the keypoint stages (scripts/device/kp_paper.py) into
 # three parts, one per `run` call (64 MiB with the ~12 MB working tree): .gpu/r1 and .gpu/r2
-# (<= 50 MB each: warp-lang 1.19 unpacked, the wheels, PyBullet's stripped module) and .gpu/r3
+# (<= 53 MB each: warp-lang 1.19 unpacked, the wheels, PyBullet's stripped module) and .gpu/r3
 # (Warp's CPU compiler, warp-clang.so, xz, ~20 MB; Newton builds its model and the labels' BVH
 # queries run with CPU kernels) plus the knot demo's inputs and the real tie1 folder (~28 MB). .gpu/ must be
 # git-excluded (.git/info/exclude), or the working tree carries it.
@@ -32,7 +32,8 @@ for w in "$WHEELS"/*.whl; do case $(basename "$w") in warp_lang-*|open3d*) ;; *)
 cp "$WHEELS"/fpsample-*.tar.gz .gpu/bundle/files/
 mkdir -p .gpu/bundle/pyb && (cd .gpu/bundle/pyb && unzip -q "$PYB" 'pybullet.cpython-*.so' && strip pybullet.cpython-*.so && mv pybullet.cpython-*.so ../files/)
 rm -rf .gpu/bundle/pyb
-(cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 50000000 bundle.txz part.)
+(cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 53000000 bundle.txz part.)
+ls .gpu/bundle/part.* | wc -l | grep -qx 2 || { echo "kp_bundle.sh: the bundle needs more than two parts: $(du -h .gpu/bundle/bundle.txz)" >&2; exit 1; }
 mv .gpu/bundle/part.aa .gpu/r1/ && mv .gpu/bundle/part.ab .gpu/r2/
 cp -r ../shared/data/tiebot-web/tie1 .gpu/r3/data/ && cp data/templates/tie.ply .gpu/r3/data/ && cp data/demo/knot.mcap .gpu/r3/data/demo_knot.mcap && cp data/segment/knot.mcap .gpu/r3/data/segment_knot.mcap
 if [ -n "$INITIAL" ]; then cp "$INITIAL" .gpu/r3/initial.pt; fi

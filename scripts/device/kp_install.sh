@@ -17,17 +17,7 @@ case $1 in
 3) ;;
 *) echo "usage: kp_install.sh 1|2|3" >&2; exit 2 ;;
 esac
-REPO=$PWD
 cp .gpu/r2/part.ab /tmp/w/
-cd /tmp/w && cat part.aa part.ab | xz -d | tar xf - && cd files
-mkdir -p /tmp/site && cp -r warp warp_lang-*.dist-info /tmp/site/
-xz -dc /tmp/w/warp-clang.so.xz > /tmp/site/warp/bin/warp-clang.so
-cp pybullet.cpython-*.so /tmp/site/
-python3 -m pip install -q --no-deps --no-index --no-compile --target /tmp/site *.whl 2>&1 | tail -3
-tar xzf fpsample-*.tar.gz && cd fpsample-*/
-EXT=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
-mkdir -p /tmp/site/fpsample && cp src/fpsample/__init__.py /tmp/site/fpsample/
-g++ -O3 -std=c++17 -shared -fPIC -DVERSION_INFO=1.0.2 $(PYTHONPATH=/tmp/site python3 -m pybind11 --includes) src/lib.cpp -o /tmp/site/fpsample/_fpsample$EXT
-cd "$REPO"
+bash scripts/device/site_install.sh
 nvidia-smi -L
 PYTHONPATH=/tmp/site:$PWD python3 -c "import warp as wp, newton, fpsample, pybullet, mcap, pygeodesic, pydantic; wp.init(); print('cuda devices', wp.get_cuda_device_count(), newton.__version__, pybullet.isNumpyEnabled())"

@@ -30,7 +30,6 @@ from __future__ import annotations
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +46,8 @@ import tiebot.cloth.keypoint_frames as keypoint_frames  # noqa: E402
 import tiebot.cloth.material as material  # noqa: E402
 import tiebot.render.ground_truth as ground_truth  # noqa: E402
 import tiebot.real2sim.keypoint_retrain as keypoint_retrain  # noqa: E402
+from tiebot.config import _deep_merge  # noqa: E402
+from tiebot.io.workers import process_pool  # noqa: E402
 from tiebot.real2sim.keypoint_data import CloudSet, Shapes, render_clouds  # noqa: E402
 
 wp.config.quiet = True
@@ -115,7 +116,7 @@ def parallel_render_clouds(tpl, shapes, cam, params, points, render_cfg, seed, p
     global _POOL
     workers = int(os.environ.get("KP_RENDER_WORKERS", os.cpu_count() or 1))
     if _POOL is None:
-        _POOL = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        _POOL = process_pool(workers)
     parts = [c for c in np.array_split(np.arange(len(shapes.positions)), workers) if len(c)]
     jobs = [(tpl, Shapes(shapes.positions[c], shapes.controls[c]), cam, params, points, render_cfg, seed * 1009 + i, None, hand,
              hand_points) for i, c in enumerate(parts)]
@@ -134,18 +135,14 @@ def paper_params(src: Path, dst: Path, sets: list[str]) -> Path:
     """params.yaml with ``profiles.paper.keypoints`` deep-merged over ``keypoints``, and ``sets``."""
     import yaml
 
-    def merge(a: dict, b: dict) -> dict:
-        return {**a, **{k: merge(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v for k, v in b.items()}}
-
     p = yaml.safe_load(src.read_text())
-    p["keypoints"] = merge(p["keypoints"], p["profiles"]["paper"]["keypoints"])
-    for s in sets:
-        key, value = s.split("=", 1)
-        *path, last = key.split(".")
-        node = p["keypoints"]
-        for k in path:
-            node = node[k]
-        node[last] = yaml.safe_load(value)
+    p["keypoints"] = _deep_merge(p["keypoints"], p["profiles"]["paper"]["keypoints"])
+    for s in sets:  # a typo fails when the stage validates the copy (unknown keys are errors)
+        key, text = s.split("=", 1)
+        value = yaml.safe_load(text)
+        for k in reversed(key.split(".")):
+            value = {k: value}
+        p["keypoints"] = _deep_merge(p["keypoints"], value)
     dst.write_text(yaml.safe_dump(p, sort_keys=False))
     return dst
 
