@@ -23,18 +23,17 @@
 #        --input /tmp/w/in/segment --models /tmp/w/models --reports /tmp/w/reports --set train.lr=0.003
 #        net.points=1024 eval.frames=4 eval.real=/tmp/w/in/tie1>, then copy reports to $OUT
 # (The paper's lr 1e-4 undertrains our net: docs/keypoints.md, "The training budget".)
+# Measured (session 49, an H200): the install call with its tiny run takes ~4.5 min (mostly the
+# first CUDA compile), and the stage at eval.frames=4 ran past a 570-s limit after saving all of
+# models/table3/ (scoring was cut off): bring back the checkpoints (tar them into $OUT) and decode
+# the rows with scripts/prototypes/table3_iterative.py; the log tells each retrain's seconds.
 set -e
 WHEELS=$1; PYB=$2; INITIAL=$3
-rm -rf .gpu/bundle .gpu/r1 .gpu/r2 .gpu/r3 && mkdir -p .gpu/bundle/files .gpu/r1 .gpu/r2 .gpu/r3/data
-(cd .gpu/bundle/files && unzip -q "$WHEELS"/warp_lang-*.whl && xz -T2 -6 -c warp/bin/warp-clang.so > ../../r3/warp-clang.so.xz \
-  && rm -rf warp/bin/warp-clang.so warp/examples warp/tests)
-for w in "$WHEELS"/*.whl; do case $(basename "$w") in warp_lang-*|open3d*) ;; *) cp "$w" .gpu/bundle/files/ ;; esac; done
-cp "$WHEELS"/fpsample-*.tar.gz .gpu/bundle/files/
-mkdir -p .gpu/bundle/pyb && (cd .gpu/bundle/pyb && unzip -q "$PYB" 'pybullet.cpython-*.so' && strip pybullet.cpython-*.so && mv pybullet.cpython-*.so ../files/)
+. "$(dirname "$0")/pack.sh"
+pack_wheels "$WHEELS" 'open3d*'
+mkdir -p .gpu/r3/data .gpu/bundle/pyb && (cd .gpu/bundle/pyb && unzip -q "$PYB" 'pybullet.cpython-*.so' && strip pybullet.cpython-*.so && mv pybullet.cpython-*.so ../files/)
 rm -rf .gpu/bundle/pyb
-(cd .gpu/bundle && tar cf - files | xz -T2 -6 > bundle.txz && split -b 53000000 bundle.txz part.)
-ls .gpu/bundle/part.* | wc -l | grep -qx 2 || { echo "kp_bundle.sh: the bundle needs more than two parts: $(du -h .gpu/bundle/bundle.txz)" >&2; exit 1; }
-mv .gpu/bundle/part.aa .gpu/r1/ && mv .gpu/bundle/part.ab .gpu/r2/
+pack_split
 cp -r ../shared/data/tiebot-web/tie1 .gpu/r3/data/ && cp data/templates/tie.ply .gpu/r3/data/ && cp data/demo/knot.mcap .gpu/r3/data/demo_knot.mcap && cp data/segment/knot.mcap .gpu/r3/data/segment_knot.mcap
 if [ -n "$INITIAL" ]; then cp "$INITIAL" .gpu/r3/initial.pt; fi
 rm -rf .gpu/bundle

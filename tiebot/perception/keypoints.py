@@ -158,8 +158,9 @@ class KeypointDetector:
 
     def __init__(self, net: KeypointNet, net_params: KeypointNetParams, decode_params: KeypointDecodeParams,
                  device: torch.device | str = "cpu", seed: int = 0, keypoint_arc: np.ndarray | None = None):
-        self.net, self.net_params, self.decode_params = net.eval(), net_params, decode_params
         self.device, self.seed = torch.device(device), seed
+        # A checkpoint loads on the CPU (load_checkpoint's default): the detector owns its device.
+        self.net, self.net_params, self.decode_params = net.to(self.device).eval(), net_params, decode_params
         self.keypoint_arc = None if keypoint_arc is None else np.asarray(keypoint_arc, np.float64)
 
     def sample(self, points: np.ndarray, hand: np.ndarray | None = None) -> np.ndarray:

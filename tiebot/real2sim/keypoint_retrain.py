@@ -9,6 +9,7 @@ one model on many random shapes of the initial tie (:meth:`KeypointTrainer.train
 from __future__ import annotations
 
 import copy
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -23,6 +24,8 @@ from tiebot.nets.pointnet2 import KeypointNet
 from tiebot.perception.keypoints import KeypointDetector
 from tiebot.real2sim.keypoint_data import CloudSet, ShapeMaker, render_clouds
 from tiebot.render.camera import PinholeCamera
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -102,7 +105,11 @@ class KeypointTrainer:
     def _fit(self, net: KeypointNet, clouds: CloudSet, steps: int, seed: int, desc: str, sim_s: float, render_s: float, shapes: int):
         t0 = time.perf_counter()
         history = train(net, clouds, self.kp.train, steps, seed, self.device, desc)
-        return net, TrainReport(shapes, len(clouds), steps, sim_s, render_s, time.perf_counter() - t0, history[-1]["total"], history)
+        rep = TrainReport(shapes, len(clouds), steps, sim_s, render_s, time.perf_counter() - t0, history[-1]["total"], history)
+        # Logged as it ends, so a run stopped later (a time limit) still tells what each training cost.
+        log.info("%s: %d shapes, %d clouds, %d steps; simulate %.1f s, render %.1f s, train %.1f s; loss %.3f", desc, shapes,
+                 len(clouds), steps, sim_s, render_s, rep.train_s, rep.final_loss)
+        return net, rep
 
     def train_near(self, mesh: np.ndarray, seed: int, net: KeypointNet | None = None, steps: int | None = None,
                    count: int | None = None) -> tuple[KeypointNet, TrainReport]:
