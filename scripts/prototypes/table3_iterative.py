@@ -27,7 +27,7 @@ def main() -> None:
         for t in test.frames:
             ckpt = Path(path) / f"iterative_{t:04d}.pt" if Path(path).is_dir() else Path(path)
             net, _, _ = load_checkpoint(ckpt)
-            det = KeypointDetector(net.cpu(), net_params, cfg.keypoints.decode, seed=cfg.seed,
+            det = KeypointDetector(net, net_params, cfg.keypoints.decode, seed=cfg.seed,
                                    keypoint_arc=test.template.keypoint_arclength())
             e = pose_errors(_detect(det, test.clouds[t], test.hands[t]), test.truths[t])
             errs.append(np.c_[e["position"], e["z"], e["x"]])

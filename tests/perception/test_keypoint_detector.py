@@ -73,3 +73,11 @@ def test_sample_cloth_and_hand_repeats_a_small_hand():
 def test_hand_points_need_the_hand():
     with pytest.raises(ValueError, match="hand_points"):
         KeypointNetParams(hand_points=32, **SMALL)
+
+
+def test_the_detector_puts_its_net_on_its_own_device():
+    # A checkpoint loads on the CPU while the detector may run elsewhere (keypoint_table on CUDA
+    # once fed CPU weights CUDA tensors); "meta" stands in for a GPU on a CPU-only machine.
+    params = KeypointNetParams(**SMALL)
+    det = KeypointDetector(KeypointNet(net_config(params)), params, KeypointDecodeParams(), device="meta")
+    assert {p.device.type for p in det.net.parameters()} == {"meta"} and not det.net.training

@@ -147,7 +147,8 @@ class KeypointDetector:
     """A trained :class:`KeypointNet` and its decoding, for world-frame clouds.
 
     Args:
-        net: the network (see :func:`tiebot.nets.keypoint_train.load_checkpoint`).
+        net: the network (see :func:`tiebot.nets.keypoint_train.load_checkpoint`); moved to
+            ``device`` in place, as :meth:`torch.nn.Module.to` does.
         net_params: its input size and features.
         decode_params: decoding settings.
         seed: seeds the subsampling of large clouds.
@@ -159,7 +160,7 @@ class KeypointDetector:
     def __init__(self, net: KeypointNet, net_params: KeypointNetParams, decode_params: KeypointDecodeParams,
                  device: torch.device | str = "cpu", seed: int = 0, keypoint_arc: np.ndarray | None = None):
         self.device, self.seed = torch.device(device), seed
-        # A checkpoint loads on the CPU (load_checkpoint's default): the detector owns its device.
+        # The detector owns its device: a checkpoint loads on the CPU, a net may come off a GPU trainer.
         self.net, self.net_params, self.decode_params = net.to(self.device).eval(), net_params, decode_params
         self.keypoint_arc = None if keypoint_arc is None else np.asarray(keypoint_arc, np.float64)
 

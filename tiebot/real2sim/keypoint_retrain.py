@@ -106,9 +106,7 @@ class KeypointTrainer:
         t0 = time.perf_counter()
         history = train(net, clouds, self.kp.train, steps, seed, self.device, desc)
         rep = TrainReport(shapes, len(clouds), steps, sim_s, render_s, time.perf_counter() - t0, history[-1]["total"], history)
-        # Logged as it ends, so a run stopped later (a time limit) still tells what each training cost.
-        log.info("%s: %d shapes, %d clouds, %d steps; simulate %.1f s, render %.1f s, train %.1f s; loss %.3f", desc, shapes,
-                 len(clouds), steps, sim_s, render_s, rep.train_s, rep.final_loss)
+        log.info("%s: %s", desc, rep.summary())  # as it ends: a run stopped later still tells what each training cost
         return net, rep
 
     def train_near(self, mesh: np.ndarray, seed: int, net: KeypointNet | None = None, steps: int | None = None,

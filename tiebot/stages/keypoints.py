@@ -169,7 +169,7 @@ def run(
         net, report = trainer.train_near(start, seed=cfg.seed)
     save_checkpoint(model_path, net, cfg.keypoints.net, {"trained_near": "knot frame 0", **report.provenance()})
     write_text(report_dir / "keypoints" / "training.csv", pd.DataFrame(report.history).to_csv(index_label="step", float_format="%.6g"))
-    detector = KeypointDetector(net.cpu(), cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tpl.keypoint_arclength())
+    detector = KeypointDetector(net, cfg.keypoints.net, cfg.keypoints.decode, seed=cfg.seed, keypoint_arc=tpl.keypoint_arclength())
     metrics: dict = {"initial_training": report.summary()}
     names = [c for c in (cases or cfg.demo.cases) if c in TIE_CASES]
     for case in names:
